@@ -1,0 +1,425 @@
+"""Typed configuration of a drop trial, with every default number and its source.
+
+Every physical number of shared/reference/leg-parameters.md lives here, once, as a dataclass field
+whose metadata carries its unit, its source tag and its allowed range:
+
+- ``[P]`` stated in the paper (Dallali et al., Humanoids 2014),
+- ``[S]`` from a related public source (datasheet, public re-implementation),
+- ``[A]`` an assumption of this project (reason in leg-parameters.md).
+
+Configs load from and save to YAML with ``pydrake.common.yaml`` (``load_config`` / ``save_config``);
+unknown keys, wrong types and out-of-range values raise :class:`ConfigError` naming the dotted
+field (e.g. ``transmission.stiffness``) and its allowed range.
+
+Sign conventions used throughout the project (SI units):
+
+- ``z`` is the height of the slider carriage (up is positive).
+- ``q_hip`` is the thigh angle from the downward vertical, positive swinging the thigh forward (+x).
+- ``q_knee`` is the knee flexion angle, positive = more flexion; 90 deg at the start of a drop.
+- The link (transmission) torque ``tau`` acts on the shank about the knee axis in the +q_knee
+  direction: ``tau > 0`` pushes the knee towards more flexion, ``tau < 0`` extends it.  Standing on
+  the ground the load tries to flex the knee, so the transmission holds it with ``tau < 0``.
+- Motor angle ``theta_m`` is on the motor side of the gear, ``theta_m / N`` in knee units.
+- Voltage and current are positive when they drive the knee towards flexion.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import math
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
+
+from drake_hopleg.fileio import atomic_write_text
+
+
+class ConfigError(ValueError):
+    """A configuration value is missing, unknown, of the wrong type or out of range."""
+
+
+def _param(
+    default: Any,
+    *,
+    unit: str,
+    tag: str,
+    doc: str,
+    lo: float | None = None,
+    hi: float | None = None,
+    lo_open: bool = False,
+    hi_open: bool = False,
+) -> Any:
+    """A dataclass field with unit, source tag, documentation and allowed range [lo, hi]."""
+    return field(
+        default=default,
+        metadata=dict(unit=unit, tag=tag, doc=doc, lo=lo, hi=hi, lo_open=lo_open, hi_open=hi_open),
+    )
+
+
+@dataclass
+class LegConfig:
+    """Geometry, masses and passive joint damping of the planar leg (eq. 1).
+
+    These are structural: they are written into the URDF, so changing one rebuilds the diagram.
+    """
+
+    thigh_length: float = _param(0.312, unit="m", tag="[S]", lo=0.05, hi=2.0,
+                                 doc="hip to knee, public re-implementation of the paper")
+    shank_length: float = _param(0.434, unit="m", tag="[S]", lo=0.05, hi=2.0,
+                                 doc="knee to foot-sphere centre")
+    foot_radius: float = _param(0.02, unit="m", tag="[A]", lo=0.001, hi=0.2, lo_open=False,
+                                doc="foot sphere; clearance is measured at its lowest point")
+    base_mass: float = _param(7.18, unit="kg", tag="[A]", lo=0.0, hi=1e3, lo_open=True,
+                              doc="slider carriage + hip housing (total 12.68 kg [P])")
+    thigh_mass: float = _param(4.50, unit="kg", tag="[A]", lo=0.0, hi=1e3, lo_open=True,
+                               doc="thigh with motors M1, M2 near hip level")
+    shank_mass: float = _param(1.00, unit="kg", tag="[P]", lo=0.0, hi=1e3, lo_open=True,
+                               doc="the 1 kg shank of Fig. 5 (foot included)")
+    thigh_com: float = _param(0.092, unit="m", tag="[A]", lo=0.0, hi=2.0,
+                              doc="thigh centre of mass from the hip, along the thigh")
+    shank_com: float = _param(0.20, unit="m", tag="[A]", lo=0.0, hi=2.0,
+                              doc="shank centre of mass from the knee, along the shank")
+    thigh_inertia: float = _param(0.035, unit="kg m^2", tag="[A]", lo=0.0, hi=1e2, lo_open=True,
+                                  doc="thigh moment of inertia about its CoM (pitch axis)")
+    shank_inertia: float = _param(0.016, unit="kg m^2", tag="[A]", lo=0.0, hi=1e2, lo_open=True,
+                                  doc="shank moment of inertia about its CoM (pitch axis)")
+    slider_damping: float = _param(2.0, unit="N s/m", tag="[A]", lo=0.0, hi=1e4,
+                                   doc="viscous damping B_z of the vertical slider")
+    hip_damping: float = _param(0.05, unit="N m s/rad", tag="[A]", lo=0.0, hi=1e3,
+                                doc="viscous damping of the passive hip")
+    knee_damping: float = _param(1.0, unit="N m s/rad", tag="[A]", lo=0.0, hi=1e3,
+                                 doc="viscous link-side damping B_knee")
+    knee_lower_limit: float = _param(0.10, unit="rad", tag="[A]", lo=-math.pi, hi=math.pi,
+                                     doc="knee flexion lower limit (near full extension)")
+    knee_upper_limit: float = _param(2.60, unit="rad", tag="[A]", lo=-math.pi, hi=math.pi,
+                                     doc="knee flexion upper limit: a deep retraction stops here "
+                                         "instead of driving the leg through the floor")
+
+
+@dataclass
+class MotorConfig:
+    """Brushless DC motor M1, Kollmorgen RBE-01810-A (eq. 3)."""
+
+    torque_constant: float = _param(0.0855, unit="N m/A", tag="[P]", lo=0.0, hi=10.0,
+                                    lo_open=True, doc="Kt")
+    back_emf_constant: float = _param(0.0855, unit="V s/rad", tag="[S]", lo=0.0, hi=10.0,
+                                      lo_open=True, doc="K_omega (= Kt in SI)")
+    resistance: float = _param(1.22, unit="ohm", tag="[P]", lo=0.0, hi=1e3, lo_open=True,
+                               doc="winding resistance R")
+    inductance: float = _param(0.9e-3, unit="H", tag="[P]", lo=0.0, hi=1.0, lo_open=True,
+                               doc="winding inductance L (L/R = 0.74 ms)")
+    peak_torque: float = _param(1.53, unit="N m", tag="[S]", lo=0.0, hi=1e3, lo_open=True,
+                                doc="datasheet peak torque (245 N m at the link through N)")
+
+
+@dataclass
+class TransmissionConfig:
+    """Harmonic drive and series torsion bar between rotor and knee (eqs. 2, 4)."""
+
+    gear_ratio: float = _param(160.0, unit="-", tag="[A]", lo=1.0, hi=1e4,
+                               doc="N, harmonic drive CSD-25-160")
+    rotor_inertia: float = _param(4.72e-5, unit="kg m^2", tag="[P]", lo=0.0, hi=1.0,
+                                  lo_open=True, doc="Jm, rotor + gearbox, motor side")
+    rotor_damping: float = _param(3.0e-5, unit="N m s/rad", tag="[A]", lo=0.0, hi=1.0,
+                                  doc="Bm, motor side")
+    stiffness: float = _param(930.0, unit="N m/rad", tag="[P]", lo=0.0, hi=1e6, lo_open=True,
+                              doc="Kh, torsion bar (940 measured); 6000 in the rigid case")
+    damping: float = _param(5.0, unit="N m s/rad", tag="[A]", lo=0.0, hi=1e4,
+                            doc="Dh, torsion bar + harmonic drive damping")
+
+
+@dataclass
+class ControllerConfig:
+    """Impedance controller of Fig. 2: outer PD on the knee angle, inner PI on the torque."""
+
+    position_stiffness: float = _param(1000.0, unit="N m/rad", tag="[P]", lo=0.0, hi=1e6,
+                                       doc="Kp of the outer PD loop (compliant case)")
+    position_damping: float = _param(10.0, unit="N m s/rad", tag="[P]", lo=0.0, hi=1e4,
+                                     doc="Kd of the outer PD loop")
+    torque_kp: float = _param(1.0, unit="V/(N m)", tag="[P]", lo=0.0, hi=1e3,
+                              doc="kp of the inner PI torque loop")
+    torque_ki: float = _param(2.5, unit="V/(N m s)", tag="[P]", lo=0.0, hi=1e5,
+                              doc="ki of the inner PI torque loop")
+    period: float = _param(1e-3, unit="s", tag="[P]", lo=1e-5, hi=0.1,
+                           doc="control period (1 kHz), zero-order hold")
+    knee_reference: float = _param(math.pi / 2, unit="rad", tag="[P]", lo=-math.pi, hi=math.pi,
+                                   doc="knee angle held before and after the reflex (90 deg)")
+    voltage_limit: float = _param(40.0, unit="V", tag="[S]/[A]", lo=0.0, hi=1e3, lo_open=True,
+                                  doc="motor voltage saturation (36 V, 48 V sensitivity cases)")
+    current_limit_enabled: bool = field(default=False, metadata=dict(
+        unit="-", tag="[A]", doc="clamp the voltage so that the steady-state current stays "
+                                 "within current_limit", lo=None, hi=None))
+    current_limit: float = _param(17.9, unit="A", tag="[A]", lo=0.0, hi=1e3, lo_open=True,
+                                  doc="peak torque / Kt; used only when current_limit_enabled")
+
+
+@dataclass
+class ReflexConfig:
+    """The retraction reflex: a pulse through a first-order low-pass (Fig. 6).
+
+    theta_ref(t) = knee_reference + lowpass(theta_r * 1[t1 <= t < t2]); theta_r > 0 is more
+    flexion (retraction).  Times are seconds since release; the policy does not know the impact.
+    """
+
+    t1: float = _param(0.0, unit="s", tag="[P]", lo=0.0, hi=10.0, doc="pulse start")
+    t2: float = _param(0.0, unit="s", tag="[P]", lo=0.0, hi=10.0, doc="pulse end (>= t1)")
+    theta_r: float = _param(0.0, unit="rad", tag="[P]", lo=-1.5, hi=1.5,
+                            doc="pulse height, > 0 = retraction (0 = no reflex)")
+    filter_time_constant: float = _param(0.010, unit="s", tag="[A]", lo=0.0, hi=1.0,
+                                         doc="first-order low-pass time constant (0 = none)")
+
+
+@dataclass
+class GroundConfig:
+    """The paper's ground: a unilateral linear spring-damper with Coulomb friction."""
+
+    stiffness: float = _param(30e3, unit="N/m", tag="[P]", lo=0.0, hi=1e9, lo_open=True,
+                              doc="K")
+    damping: float = _param(1e3, unit="N s/m", tag="[P]", lo=0.0, hi=1e7, doc="D")
+    friction: float = _param(0.9, unit="-", tag="[P]", lo=0.0, hi=10.0,
+                             doc="Coulomb friction mu (static = dynamic)")
+    contact_model: str = field(default="point", metadata=dict(
+        unit="-", tag="[A]", doc="'point' (SAP Kelvin-Voigt, exact) or 'hydroelastic'",
+        choices=("point", "hydroelastic"), lo=None, hi=None))
+    hydroelastic_slab_thickness: float = _param(
+        0.05, unit="m", tag="[A]", lo=0.0, hi=10.0, lo_open=True,
+        doc="thickness of the compliant ground slab in the hydroelastic option")
+    hydroelastic_reference_depth: float = _param(
+        0.010, unit="m", tag="[A]", lo=0.0, hi=0.02, lo_open=True,
+        doc="penetration at which the hydroelastic sphere-on-slab law has secant stiffness K")
+
+
+@dataclass
+class ScenarioConfig:
+    """The drop: clearance, horizon, initial posture."""
+
+    drop_height: float = _param(0.2, unit="m", tag="[P]", lo=0.0, hi=5.0,
+                                doc="foot clearance at release (lowest point of the foot)")
+    horizon: float = _param(0.5, unit="s", tag="[A]", lo=0.0, hi=30.0, lo_open=True,
+                            doc="simulated time from release")
+    initial_knee_angle: float = _param(math.pi / 2, unit="rad", tag="[P]", lo=-math.pi,
+                                       hi=math.pi, doc="knee flexion at release (90 deg)")
+    gravity: float = _param(9.81, unit="m/s^2", tag="[P]", lo=0.0, hi=100.0, doc="g")
+
+
+@dataclass
+class SimulationConfig:
+    """Numerics: plant step and logging."""
+
+    time_step: float = _param(1e-3, unit="s", tag="[A]", lo=1e-6, hi=1e-3,
+                              doc="discrete SAP plant step; must divide the control period")
+    log_period: float = _param(1e-3, unit="s", tag="[A]", lo=1e-6, hi=1e-3,
+                               doc="time-series sampling (>= 1 kHz)")
+    fast_forward_flight: bool = field(default=True, metadata=dict(
+        unit="-", tag="[A]", lo=None, hi=None,
+        doc="start the simulation shortly before touchdown (or the reflex) from the closed-form "
+            "free fall instead of simulating the fall step by step"))
+    fast_forward_margin: float = _param(0.010, unit="s", tag="[A]", lo=0.0, hi=1.0,
+                                        doc="simulated flight kept before the predicted touchdown")
+
+
+@dataclass
+class SafetyConfig:
+    """Thresholds of the safe region (dashed lines of Figs. 8b, 9b) and of the safe envelope."""
+
+    link_torque_limit: float = _param(123.0, unit="N m", tag="[S]", lo=0.0, hi=1e5,
+                                      lo_open=True, doc="repeated peak torque of CSD-25-160")
+    motor_torque_limit: float = _param(1.53, unit="N m", tag="[S]", lo=0.0, hi=1e3, lo_open=True,
+                                       doc="motor peak torque (motor side); N times at the link")
+
+
+@dataclass
+class RewardConfig:
+    """The learning reward r = exp(-c tau*)."""
+
+    scale: float = _param(0.001, unit="1/(N m)", tag="[P]", lo=0.0, hi=1.0, lo_open=True,
+                          doc="c")
+
+
+@dataclass
+class DropConfig:
+    """Everything one drop trial needs.  The defaults are the paper's compliant case."""
+
+    leg: LegConfig = field(default_factory=LegConfig)
+    motor: MotorConfig = field(default_factory=MotorConfig)
+    transmission: TransmissionConfig = field(default_factory=TransmissionConfig)
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+    reflex: ReflexConfig = field(default_factory=ReflexConfig)
+    ground: GroundConfig = field(default_factory=GroundConfig)
+    scenario: ScenarioConfig = field(default_factory=ScenarioConfig)
+    simulation: SimulationConfig = field(default_factory=SimulationConfig)
+    safety: SafetyConfig = field(default_factory=SafetyConfig)
+    reward: RewardConfig = field(default_factory=RewardConfig)
+    seed: int = field(default=0, metadata=dict(unit="-", tag="[A]", lo=0, hi=2**32 - 1,
+                                               doc="seed of everything random in a study"))
+
+
+# ----------------------------------------------------------------------------------------------
+# Named cases.
+
+CASES = ("compliant", "rigid")
+
+
+def make_case(name: str) -> DropConfig:
+    """The paper's two cases (Sec. V A and B).
+
+    compliant: Kh = 930 N m/rad, Kp = 1000 N m/rad, Kd = 10 N m s/rad  [P]
+    rigid:     Kh = 6000 N m/rad, Kp = 2000 N m/rad, Kd = 10 N m s/rad [P]
+    """
+    config = DropConfig()
+    if name == "compliant":
+        pass
+    elif name == "rigid":
+        config.transmission.stiffness = 6000.0
+        config.controller.position_stiffness = 2000.0
+        config.controller.position_damping = 10.0
+    else:
+        raise ConfigError(f"case: unknown case {name!r}; allowed: {', '.join(CASES)}")
+    return config
+
+
+# ----------------------------------------------------------------------------------------------
+# Validation.
+
+
+def _iter_fields(obj: Any, prefix: str = ""):
+    for f in dataclasses.fields(obj):
+        value = getattr(obj, f.name)
+        name = f"{prefix}{f.name}"
+        if dataclasses.is_dataclass(value):
+            yield from _iter_fields(value, name + ".")
+        else:
+            yield name, f, value
+
+
+def _range_text(meta: dict) -> str:
+    lo, hi = meta.get("lo"), meta.get("hi")
+    left = "(" if meta.get("lo_open") else "["
+    right = ")" if meta.get("hi_open") else "]"
+    return f"{left}{lo}, {hi}{right}"
+
+
+def validate(config: DropConfig) -> DropConfig:
+    """Checks every field's type and range and the cross-field rules; returns `config`.
+
+    Raises:
+        ConfigError: naming the dotted field, its value and the allowed range.
+    """
+    for name, f, value in _iter_fields(config):
+        meta = f.metadata
+        if f.type in ("bool", bool):
+            if not isinstance(value, bool):
+                raise ConfigError(f"{name}: expected true/false, got {value!r}")
+            continue
+        if f.type in ("str", str):
+            if not isinstance(value, str):
+                raise ConfigError(f"{name}: expected a string, got {value!r}")
+            choices = meta.get("choices")
+            if choices and value not in choices:
+                raise ConfigError(f"{name}: {value!r} is not one of {', '.join(choices)}")
+            continue
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ConfigError(f"{name}: expected a number, got {value!r}")
+        if f.type in ("int", int) and not isinstance(value, int):
+            raise ConfigError(f"{name}: expected an integer, got {value!r}")
+        if not math.isfinite(value):
+            raise ConfigError(f"{name}: must be a finite number in {_range_text(meta)} "
+                              f"{meta.get('unit', '')}, got {value!r}")
+        lo, hi = meta.get("lo"), meta.get("hi")
+        too_low = lo is not None and (value <= lo if meta.get("lo_open") else value < lo)
+        too_high = hi is not None and (value >= hi if meta.get("hi_open") else value > hi)
+        if too_low or too_high:
+            raise ConfigError(f"{name} = {value!r} is out of range; allowed {_range_text(meta)} "
+                              f"{meta.get('unit', '')}".rstrip())
+    reflex = config.reflex
+    if reflex.t2 < reflex.t1:
+        raise ConfigError(f"reflex.t2 = {reflex.t2} must be >= reflex.t1 = {reflex.t1} "
+                          "(a pulse ends after it starts)")
+    leg = config.leg
+    if leg.knee_lower_limit >= leg.knee_upper_limit:
+        raise ConfigError("leg.knee_lower_limit must be < leg.knee_upper_limit")
+    if not leg.knee_lower_limit < config.scenario.initial_knee_angle < leg.knee_upper_limit:
+        raise ConfigError(f"scenario.initial_knee_angle must lie inside the knee limits "
+                          f"({leg.knee_lower_limit}, {leg.knee_upper_limit}) rad")
+    if leg.thigh_com > leg.thigh_length or leg.shank_com > leg.shank_length:
+        raise ConfigError("leg.thigh_com / leg.shank_com must lie on the link "
+                          "(0 <= com <= length)")
+    sim, ctrl = config.simulation, config.controller
+    ratio = ctrl.period / sim.time_step
+    if abs(ratio - round(ratio)) > 1e-9 * ratio:
+        raise ConfigError(f"simulation.time_step = {sim.time_step} s must divide "
+                          f"controller.period = {ctrl.period} s (so voltage steps line up)")
+    if config.ground.contact_model == "hydroelastic" and (
+            config.ground.hydroelastic_reference_depth >= leg.foot_radius):
+        raise ConfigError("ground.hydroelastic_reference_depth must be < leg.foot_radius")
+    return config
+
+
+# ----------------------------------------------------------------------------------------------
+# YAML.
+
+
+def _check_keys(schema: type, data: Any, prefix: str = "") -> None:
+    """Raises ConfigError for keys that `schema` (a dataclass type) does not have."""
+    if not isinstance(data, dict):
+        raise ConfigError(f"{prefix.rstrip('.') or 'config'}: expected a mapping, got {data!r}")
+    hints = typing.get_type_hints(schema)
+    for key, value in data.items():
+        if key not in hints:
+            allowed = ", ".join(hints)
+            raise ConfigError(f"{prefix}{key}: unknown configuration key; allowed here: {allowed}")
+        sub = hints[key]
+        if dataclasses.is_dataclass(sub):
+            _check_keys(sub, value, f"{prefix}{key}.")
+
+
+def config_from_yaml_text(text: str, *, base: DropConfig | None = None) -> DropConfig:
+    """Parses YAML text over `base` (default: the compliant case) and validates it."""
+    import yaml
+
+    try:
+        data = yaml.safe_load(text) or {}
+    except yaml.YAMLError as err:
+        raise ConfigError(f"config: not valid YAML: {err}") from err
+    _check_keys(DropConfig, data)
+    config = copy.deepcopy(base) if base is not None else DropConfig()
+    try:
+        config = yaml_load_typed(data=text, defaults=config)
+    except (RuntimeError, ValueError, TypeError) as err:
+        raise ConfigError(f"config: {err}") from err
+    return validate(config)
+
+
+def load_config(path: str | Path, *, base: DropConfig | None = None) -> DropConfig:
+    """Loads a YAML config file over `base` (a named case, or the defaults)."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as err:
+        raise ConfigError(f"config: cannot read {path}: {err.strerror}") from err
+    return config_from_yaml_text(text, base=base)
+
+
+def config_to_yaml(config: DropConfig) -> str:
+    """The YAML text of `config` (every field, so a saved config reproduces the run)."""
+    return yaml_dump_typed(config)
+
+
+def save_config(config: DropConfig, path: str | Path) -> None:
+    """Writes `config` as YAML, atomically."""
+    atomic_write_text(path, config_to_yaml(config))
+
+
+def parameter_table(config: DropConfig | None = None) -> list[dict[str, Any]]:
+    """Rows (name, value, unit, tag, note) of every numeric parameter, for reports."""
+    config = config if config is not None else DropConfig()
+    rows = []
+    for name, f, value in _iter_fields(config):
+        meta = f.metadata
+        rows.append(dict(name=name, value=value, unit=meta.get("unit", ""),
+                         tag=meta.get("tag", ""), note=meta.get("doc", "")))
+    return rows

@@ -1,0 +1,186 @@
+"""The one builder of the drop diagram.
+
+    ReflexGenerator --knee_reference_offset--> ImpedanceController --voltage--> DcMotor
+    DcMotor --motor_torque--> SeriesElasticTransmission --link_torque--> MultibodyPlant (knee)
+    MultibodyPlant --state--> knee_state_selector --knee_state--> controller, transmission
+    SeriesElasticTransmission --deflection_torque--> controller; --motor_state-->
+    motor_speed_selector --motor_speed--> motor (back-EMF) and controller (current limit)
+    MultibodyPlant --contact_results--> GroundReactionSensor
+    everything that a drop reports --> one VectorLogSink ("drop_logger") at the log period.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import MatrixGain, Multiplexer, VectorLogSink
+
+from drake_hopleg.config import DropConfig, GroundConfig, LegConfig
+from drake_hopleg.contact import GroundReactionSensor, register_ground
+from drake_hopleg.controller import ControllerState, ImpedanceController
+from drake_hopleg.model import MODEL_NAME, URDF_URL, configure_parser, leg_urdf
+from drake_hopleg.motor import DcMotor
+from drake_hopleg.reflex import ReflexGenerator
+from drake_hopleg.transmission import SeriesElasticTransmission
+
+# The columns of the drop logger, in order, with their sizes.
+LOG_CHANNELS: tuple[tuple[str, int], ...] = (
+    ("plant_state", 6),  # z, q_hip, q_knee, zdot, qdot_hip, qdot_knee
+    ("current", 1),
+    ("motor_state", 2),  # theta_m, omega_m
+    ("link_torque", 1),
+    ("deflection_torque", 1),
+    ("controller_state", len(ControllerState._fields)),
+    ("reflex", 1),
+    ("ground_reaction_force", 2),  # F_x, F_z
+)
+
+
+def log_slices() -> dict[str, slice]:
+    """Row slices of each channel in the drop logger's data."""
+    slices, start = {}, 0
+    for name, size in LOG_CHANNELS:
+        slices[name] = slice(start, start + size)
+        start += size
+    return slices
+
+
+@dataclass
+class DropDiagramHandles:
+    """The systems of a built drop diagram, for setting parameters and reading results."""
+
+    plant: object
+    scene_graph: object
+    reflex: ReflexGenerator
+    controller: ImpedanceController
+    motor: DcMotor
+    transmission: SeriesElasticTransmission
+    ground_sensor: GroundReactionSensor
+    logger: VectorLogSink
+    slider: object
+    hip: object
+    knee: object
+    meshcat_visualizer: object | None = None
+
+
+def structural_key(config: DropConfig) -> tuple:
+    """What a built diagram depends on; configs with the same key share one diagram.
+
+    Everything else (motor, transmission, gains, reflex, drop height, horizon...) is set per
+    trial in the Context.
+    """
+    return (dataclasses.astuple(config.leg), dataclasses.astuple(config.ground),
+            config.simulation.time_step, config.simulation.log_period, config.controller.period,
+            config.scenario.gravity)
+
+
+def _add_leg(parser: Parser, leg: LegConfig, ground: GroundConfig):
+    if leg == LegConfig() and ground == dataclasses.replace(
+            GroundConfig(), contact_model=ground.contact_model):
+        return parser.AddModels(url=URDF_URL)[0]
+    return parser.AddModelsFromString(leg_urdf(leg, ground), "urdf")[0]
+
+
+def make_drop_diagram(config: DropConfig, *, meshcat=None):
+    """Builds the drop diagram for `config` and returns (diagram, DropDiagramHandles).
+
+    Args:
+        config: the structural part of it is used (see `structural_key`); the per-trial part
+            only provides the defaults of the numeric parameters.
+        meshcat: an optional `pydrake.geometry.Meshcat` to visualize the leg and its contact
+            forces on.
+    """
+    sim = config.simulation
+    builder = DiagramBuilder()
+    contact_model = "point" if config.ground.contact_model == "point" else \
+        "hydroelastic_with_fallback"
+    # use_sampled_output_ports=False: the state output is the state *now*, so the controller
+    # and the transmission see q(t_k) and not the sample of the step before (which costs a
+    # step of delay in every loop: rigid-case tau* 2.6 % off at 1 ms instead of 0.3 %).
+    plant, scene_graph = AddMultibodyPlant(
+        MultibodyPlantConfig(time_step=sim.time_step, discrete_contact_approximation="sap",
+                             contact_model=contact_model, use_sampled_output_ports=False),
+        builder)
+    parser = Parser(plant)
+    configure_parser(parser)
+    model = _add_leg(parser, config.leg, config.ground)
+    plant.RenameModelInstance(model, MODEL_NAME)
+    register_ground(plant, config.ground, config.leg)
+    plant.mutable_gravity_field().set_gravity_vector([0.0, 0.0, -config.scenario.gravity])
+    plant.Finalize()
+    plant.set_name("plant")
+    scene_graph.set_name("scene_graph")
+
+    slider, hip, knee = (plant.GetJointByName(n) for n in ("slider", "hip", "knee"))
+    nq = plant.num_positions()
+    selector = np.zeros((2, plant.num_multibody_states()))
+    selector[0, knee.position_start()] = 1.0
+    selector[1, nq + knee.velocity_start()] = 1.0
+    knee_state = builder.AddNamedSystem("knee_state_selector", MatrixGain(selector))
+
+    reflex = builder.AddNamedSystem("reflex", ReflexGenerator(config.reflex))
+    controller = builder.AddNamedSystem(
+        "impedance_controller", ImpedanceController(config.controller, config.motor))
+    motor = builder.AddNamedSystem("dc_motor", DcMotor(config.motor, time_step=sim.time_step))
+    transmission = builder.AddNamedSystem(
+        "series_elastic_transmission",
+        SeriesElasticTransmission(config.transmission, time_step=sim.time_step))
+    ground_sensor = builder.AddNamedSystem("ground_reaction_sensor", GroundReactionSensor(plant))
+
+    connect = builder.Connect
+    connect(plant.get_state_output_port(), knee_state.get_input_port())
+    connect(knee_state.get_output_port(), controller.GetInputPort("knee_state"))
+    connect(knee_state.get_output_port(), transmission.GetInputPort("knee_state"))
+    connect(reflex.GetOutputPort("knee_reference_offset"),
+            controller.GetInputPort("knee_reference_offset"))
+    connect(transmission.GetOutputPort("deflection_torque"),
+            controller.GetInputPort("measured_torque"))
+    motor_speed = builder.AddNamedSystem("motor_speed_selector", MatrixGain(np.array([[0.0, 1.0]])))
+    connect(transmission.GetOutputPort("motor_state"), motor_speed.get_input_port())
+    connect(motor_speed.get_output_port(), controller.GetInputPort("motor_speed"))
+    connect(controller.GetOutputPort("voltage"), motor.GetInputPort("voltage"))
+    connect(motor_speed.get_output_port(), motor.GetInputPort("motor_speed"))
+    connect(motor.GetOutputPort("motor_torque"), transmission.GetInputPort("motor_torque"))
+    connect(transmission.GetOutputPort("link_torque"), plant.get_actuation_input_port())
+    connect(plant.get_contact_results_output_port(), ground_sensor.GetInputPort("contact_results"))
+
+    mux = builder.AddNamedSystem("drop_log_mux", Multiplexer([size for _, size in LOG_CHANNELS]))
+    sources = dict(
+        plant_state=plant.get_state_output_port(),
+        current=motor.GetOutputPort("current"),
+        motor_state=transmission.GetOutputPort("motor_state"),
+        link_torque=transmission.GetOutputPort("link_torque"),
+        deflection_torque=transmission.GetOutputPort("deflection_torque"),
+        controller_state=controller.GetOutputPort("controller_state"),
+        reflex=reflex.GetOutputPort("knee_reference_offset"),
+        ground_reaction_force=ground_sensor.GetOutputPort("ground_reaction_force"),
+    )
+    for index, (name, _) in enumerate(LOG_CHANNELS):
+        connect(sources[name], mux.get_input_port(index))
+    logger = builder.AddNamedSystem(
+        "drop_logger", VectorLogSink(mux.get_output_port().size(), sim.log_period))
+    connect(mux.get_output_port(), logger.get_input_port())
+
+    visualizer = None
+    if meshcat is not None:
+        from pydrake.multibody.meshcat import ContactVisualizer, ContactVisualizerParams
+        from pydrake.visualization import AddDefaultVisualization
+
+        AddDefaultVisualization(builder, meshcat=meshcat, enable_alpha_sliders=False)
+        ContactVisualizer.AddToBuilder(
+            builder, plant, meshcat,
+            ContactVisualizerParams(newtons_per_meter=2000.0, radius=0.004))
+        visualizer = True
+
+    diagram = builder.Build()
+    diagram.set_name("hopleg_drop")
+    handles = DropDiagramHandles(
+        plant=plant, scene_graph=scene_graph, reflex=reflex, controller=controller, motor=motor,
+        transmission=transmission, ground_sensor=ground_sensor, logger=logger, slider=slider,
+        hip=hip, knee=knee, meshcat_visualizer=visualizer)
+    return diagram, handles

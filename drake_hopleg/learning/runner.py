@@ -1,0 +1,755 @@
+"""The generic episodic learning loop (no Drake): ask, evaluate in parallel, tell, checkpoint.
+
+`run_learning` evaluates trials in rounds of `batch` candidates:
+
+    u = optimizer.ask(batch)                        # unit coordinates
+    params = space.params_from_unit(u_i)            # physical values, {name: value}
+    outcome = objective(params)                     # {"reward": R, "failed": bool, ...metrics}
+    optimizer.tell(u, rewards, failed=...)          # failed trials are told as R = 0
+    checkpoint <- optimizer state + all records     # atomic JSON, after every round
+
+The objective is a picklable top-level callable, evaluated serially in-process (executor=None),
+or through any `concurrent.futures.Executor`: a `ProcessPoolExecutor`, or a Dask
+`distributed.Client(...).get_executor()` (see `make_executor`).  Records are assembled in
+submission order and the optimizer only sees complete rounds, so serial, process-pool and Dask
+runs with the same seed give identical records (for a deterministic objective).
+
+Failures.  An objective that raises, or a worker that dies (`BrokenProcessPool`, Dask's
+`KilledWorker`...), costs one attempt; the trial is retried (alone, so that a crashing trial
+cannot take innocent ones down with it) up to `max_retries` times and then recorded as failed
+with reward 0 and the reason.  A broken `ProcessPoolExecutor` is replaced by a fresh one of the
+same size (owned and shut down by the runner).  Trials are never silently dropped.
+
+Checkpoint and resume.  With `checkpoint_path`, the file holds the settings (space bounds,
+optimizer name and settings, seed, batch, trials, objective name), the optimizer state (with its
+RNG state) and every trial record, rewritten atomically after every round.  `resume=True`
+continues from it after a kill: the settings must match (ValueError naming the differences;
+the file is not modified), except `trials`, which may be raised to extend a run.  Resuming
+reproduces the records of an uninterrupted run bit for bit, provided the interrupted run had
+completed a whole number of rounds (always true for a kill; for a deliberately truncated run,
+choose `trials` as a multiple of `batch`).  RLPF's sigma schedule uses the optimizer's own
+`budget` setting, so a run truncated with a small `trials` and extended later follows the
+schedule of the full budget.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import multiprocessing
+import os
+import time
+from collections.abc import Callable, Mapping, Sequence
+from concurrent.futures import Executor, Future, ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from drake_hopleg.fileio import atomic_write_json, atomic_write_text
+from drake_hopleg.learning.modes import Mode, extract_modes
+from drake_hopleg.learning.optimizers import Optimizer
+from drake_hopleg.learning.policy import PolicySpace, to_reflex_tuple
+
+__all__ = [
+    "CHECKPOINT_FORMAT",
+    "DaskExecutor",
+    "LearningResult",
+    "best_reflex_yaml",
+    "load_checkpoint",
+    "make_executor",
+    "modes_yaml",
+    "run_learning",
+    "write_best_reflex_yaml",
+    "write_modes_yaml",
+    "write_trials_csv",
+]
+
+CHECKPOINT_FORMAT = "drake_hopleg.learning.checkpoint/1"
+_RESERVED_KEYS = ("reward", "failed", "reason")
+_MAX_REASON_CHARS = 500
+
+Objective = Callable[[dict[str, float]], Mapping[str, Any]]
+
+
+@dataclass
+class LearningResult:
+    """The outcome of `run_learning`.
+
+    Attributes:
+        records: one dict per trial, in trial order, with keys "trial", "round", "params"
+            ({name: physical value}), "u" (unit coordinates), "reward", "failed", "reason",
+            "attempts" and "metrics" (the objective's extra scalar outputs).
+        best_params: physical parameters of the best trial (first one on ties).
+        best_reward: its reward.
+        best_trial: its trial index.
+        modes: the distinct near-optimal policies (see `modes.extract_modes`).
+        mode_params: the physical parameters of each mode, same order.
+        elapsed_s: wall-clock time of this call [s] (the resumed part only, after a resume).
+        resumed_trials: number of trials loaded from the checkpoint (0 for a fresh run).
+    """
+
+    records: list[dict[str, Any]]
+    best_params: dict[str, float]
+    best_reward: float
+    best_trial: int
+    modes: list[Mode]
+    mode_params: list[dict[str, float]]
+    elapsed_s: float
+    resumed_trials: int = 0
+    space: PolicySpace | None = field(default=None, repr=False)
+
+    @property
+    def best_record(self) -> dict[str, Any]:
+        """The record of the best trial."""
+        return self.records[self.best_trial]
+
+
+# --- evaluation -----------------------------------------------------------------------------
+
+
+def _invoke(objective: Objective, params: dict[str, float], attempt: int) -> Mapping[str, Any]:
+    """Runs one trial (in a worker).  `attempt` makes every retry a distinct task for Dask."""
+    del attempt
+    return objective(params)
+
+
+def _describe_error(error: BaseException) -> str:
+    text = f"{type(error).__name__}: {error}".strip()
+    return text if len(text) <= _MAX_REASON_CHARS else text[: _MAX_REASON_CHARS - 3] + "..."
+
+
+class _Evaluator:
+    """Evaluates rounds of trials serially or through an executor, with retries."""
+
+    def __init__(self, objective: Objective, executor: Executor | None, max_retries: int) -> None:
+        self.objective = objective
+        self.executor = executor
+        self.max_retries = max_retries
+        self.owned_executors: list[Executor] = []
+
+    def close(self) -> None:
+        for executor in self.owned_executors:
+            executor.shutdown(wait=True)
+
+    def _replace_broken_pool(self) -> None:
+        old = self.executor
+        if not isinstance(old, ProcessPoolExecutor):
+            return
+        old.shutdown(wait=False)
+        self.executor = ProcessPoolExecutor(
+            max_workers=getattr(old, "_max_workers", None),
+            mp_context=getattr(old, "_mp_context", None),
+        )
+        self.owned_executors.append(self.executor)
+
+    def _submit(self, params: dict[str, float], attempt: int) -> Future | BaseException:
+        try:
+            return self.executor.submit(_invoke, self.objective, params, attempt)
+        except Exception as error:  # e.g. BrokenProcessPool, RuntimeError after shutdown
+            return error
+
+    def _result(self, future: Future | BaseException) -> tuple[Mapping[str, Any] | None, str]:
+        if isinstance(future, BaseException):
+            error: BaseException = future
+        else:
+            try:
+                return future.result(), ""
+            except Exception as caught:
+                error = caught
+        if isinstance(error, BrokenProcessPool):
+            self._replace_broken_pool()
+        return None, _describe_error(error)
+
+    def _run_once(self, params: dict[str, float], attempt: int) -> tuple[Mapping | None, str]:
+        if self.executor is None:
+            try:
+                return _invoke(self.objective, params, attempt), ""
+            except Exception as error:
+                return None, _describe_error(error)
+        return self._result(self._submit(params, attempt))
+
+    def evaluate(self, batch: list[dict[str, float]]) -> list[tuple[Mapping | None, str, int]]:
+        """Returns (outcome or None, last error, attempts) per trial, in submission order."""
+        if self.executor is None:
+            first = [self._run_once(params, 0) for params in batch]
+        else:
+            futures = [self._submit(params, 0) for params in batch]
+            first = [self._result(future) for future in futures]
+        results = []
+        for params, (outcome, error) in zip(batch, first, strict=True):
+            attempts = 1
+            while outcome is None and attempts <= self.max_retries:
+                outcome, error = self._run_once(params, attempts)
+                attempts += 1
+            results.append((outcome, error, attempts))
+        return results
+
+
+def _scalar(key: str, value: Any) -> bool | int | float | str | None:
+    if isinstance(value, np.generic):
+        value = value.item()
+    if value is None or isinstance(value, bool | int | float | str):
+        return value
+    raise TypeError(
+        f"objective metric {key!r} must be a scalar (bool, int, float, str or None), "
+        f"got {type(value).__name__}"
+    )
+
+
+def _make_record(
+    *,
+    trial: int,
+    round_index: int,
+    u: np.ndarray,
+    params: dict[str, float],
+    outcome: Mapping[str, Any] | None,
+    error: str,
+    attempts: int,
+) -> dict[str, Any]:
+    """Normalizes one objective outcome (or failure) into a JSON-serializable record."""
+    record: dict[str, Any] = {
+        "trial": trial,
+        "round": round_index,
+        "params": params,
+        "u": [float(x) for x in u],
+        "reward": 0.0,
+        "failed": True,
+        "reason": "",
+        "attempts": attempts,
+        "metrics": {},
+    }
+    if outcome is None:
+        record["reason"] = f"error after {attempts} attempt(s): {error}"
+        return record
+    if not isinstance(outcome, Mapping) or "reward" not in outcome or "failed" not in outcome:
+        record["reason"] = (
+            "invalid objective output (need a dict with 'reward' and 'failed'): "
+            f"{str(outcome)[:200]}"
+        )
+        return record
+    record["metrics"] = {
+        str(key): _scalar(str(key), value)
+        for key, value in outcome.items()
+        if key not in _RESERVED_KEYS
+    }
+    reason = outcome.get("reason", "")
+    record["reason"] = "" if reason is None else str(reason)
+    try:
+        reward = float(outcome["reward"])
+    except (TypeError, ValueError):
+        reward = math.nan
+    failed = bool(outcome["failed"])
+    if not failed and not (math.isfinite(reward) and reward >= 0.0):
+        record["reason"] = f"invalid reward {outcome['reward']!r} (must be finite and >= 0)"
+        return record
+    record["failed"] = failed
+    record["reward"] = 0.0 if failed else reward
+    return record
+
+
+# --- checkpoint -----------------------------------------------------------------------------
+
+
+def _objective_name(objective: Objective) -> str:
+    target = objective if hasattr(objective, "__qualname__") else type(objective)
+    return f"{getattr(target, '__module__', '?')}.{getattr(target, '__qualname__', '?')}"
+
+
+def _settings(
+    objective: Objective, space: PolicySpace, optimizer: Optimizer, trials: int, batch: int
+) -> dict[str, Any]:
+    return json.loads(
+        json.dumps(
+            {
+                "objective": _objective_name(objective),
+                "space": space.to_dict(),
+                "optimizer": optimizer.name,
+                "optimizer_settings": optimizer.settings(),
+                "seed": optimizer.seed,
+                "batch": batch,
+                "trials": trials,
+            }
+        )
+    )
+
+
+def load_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
+    """Reads and structurally validates a checkpoint file.
+
+    Raises:
+        ValueError: the file is not valid JSON or not a learning checkpoint.
+    """
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as error:
+        raise ValueError(f"checkpoint {path} is corrupt (not valid JSON): {error}") from error
+    if not isinstance(data, dict) or data.get("format") != CHECKPOINT_FORMAT:
+        raise ValueError(
+            f"checkpoint {path} is corrupt or not a learning checkpoint "
+            f"(format {data.get('format') if isinstance(data, dict) else None!r}, "
+            f"expected {CHECKPOINT_FORMAT!r})"
+        )
+    for key in ("settings", "optimizer_state", "records"):
+        if key not in data:
+            raise ValueError(f"checkpoint {path} is corrupt: missing {key!r}")
+    if not isinstance(data["records"], list):
+        raise ValueError(f"checkpoint {path} is corrupt: 'records' is not a list")
+    return data
+
+
+def _check_resume_settings(
+    path: Path, stored: dict[str, Any], current: dict[str, Any], done: int
+) -> None:
+    differences = []
+    for key in sorted(set(stored) | set(current)):
+        if key == "trials":
+            continue
+        if stored.get(key) != current.get(key):
+            differences.append(
+                f"{key}: checkpoint has {stored.get(key)!r}, this run has {current.get(key)!r}"
+            )
+    if differences:
+        raise ValueError(
+            f"checkpoint {path} does not match this run; differing settings:\n  "
+            + "\n  ".join(differences)
+        )
+    if current["trials"] < done:
+        raise ValueError(
+            f"trials={current['trials']} is smaller than the {done} trials already in "
+            f"checkpoint {path}"
+        )
+
+
+# --- the loop -------------------------------------------------------------------------------
+
+
+def _check_positive_int(name: str, value: Any) -> int:
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
+        raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+    return int(value)
+
+
+def run_learning(
+    objective: Objective,
+    space: PolicySpace,
+    optimizer: Optimizer,
+    *,
+    trials: int,
+    batch: int = 1,
+    executor: Executor | None = None,
+    checkpoint_path: str | os.PathLike | None = None,
+    resume: bool = False,
+    progress: bool = True,
+    max_retries: int = 1,
+    mode_keep_fraction: float = 0.9,
+    mode_radius: float = 0.1,
+) -> LearningResult:
+    """Runs episodic policy search: `trials` evaluations of `objective`, in rounds of `batch`.
+
+    Args:
+        objective: picklable callable {param_name: physical value} -> dict with "reward"
+            (float >= 0, normally in [0, 1]), "failed" (bool) and optional extra scalar metrics
+            ("tau_max", "impact_time", "reason", ...).  Failed trials are recorded, and told to
+            the optimizer, with reward 0.
+        space: the policy space (names, bounds) the optimizer's unit cube maps onto.
+        optimizer: a fresh optimizer with optimizer.dim == space.dim (its state is replaced by
+            the checkpoint's on resume).
+        trials: total number of trials, including those of a resumed checkpoint.
+        batch: trials per round (evaluated concurrently by the executor); 1 <= batch <= trials.
+        executor: None (serial, in-process) or a concurrent.futures.Executor (process pool,
+            Dask client executor, see `make_executor`).
+        checkpoint_path: JSON checkpoint rewritten atomically after every round (None: none).
+        resume: continue from `checkpoint_path` if it exists (a missing file starts afresh).
+            Without resume an existing checkpoint is an error (it is never overwritten).
+        progress: show a tqdm progress bar (trials, best reward, best tau_max, trials/s).
+        max_retries: extra attempts for a trial whose evaluation raised or whose worker died.
+        mode_keep_fraction: `extract_modes` keep_fraction [-].
+        mode_radius: `extract_modes` radius [unit coordinates].
+
+    Returns:
+        A LearningResult with all records, the best trial, the modes and the elapsed time.
+
+    Raises:
+        ValueError: bad trials/batch/max_retries, a space/optimizer mismatch, or a corrupt or
+            mismatched checkpoint (the checkpoint file is left unchanged).
+    """
+    trials = _check_positive_int("trials", trials)
+    batch = _check_positive_int("batch", batch)
+    if batch > trials:
+        raise ValueError(f"batch must be <= trials, got batch={batch} > trials={trials}")
+    if isinstance(max_retries, bool) or not isinstance(max_retries, int) or max_retries < 0:
+        raise ValueError(f"max_retries must be an integer >= 0, got {max_retries!r}")
+    if optimizer.dim != space.dim:
+        raise ValueError(
+            f"optimizer.dim={optimizer.dim} does not match space.dim={space.dim} ({space.names})"
+        )
+    start = time.perf_counter()
+    settings = _settings(objective, space, optimizer, trials, batch)
+    path = None if checkpoint_path is None else Path(checkpoint_path)
+    records: list[dict[str, Any]] = []
+    if path is not None and path.exists():
+        if not resume:
+            raise FileExistsError(
+                f"checkpoint {path} already exists; pass resume=True to continue it, or "
+                f"remove it to start a new run"
+            )
+        checkpoint = load_checkpoint(path)
+        records = checkpoint["records"]
+        _check_resume_settings(path, checkpoint["settings"], settings, len(records))
+        try:
+            optimizer.load_state_dict(checkpoint["optimizer_state"])
+        except ValueError as error:
+            raise ValueError(f"checkpoint {path}: cannot restore the optimizer: {error}") from error
+        if optimizer.n_told != len(records):
+            raise ValueError(
+                f"checkpoint {path} is corrupt: {len(records)} records but the optimizer "
+                f"state holds {optimizer.n_told} trials"
+            )
+    elif optimizer.n_told:
+        raise ValueError("run_learning needs a fresh optimizer (this one has told trials)")
+    resumed = len(records)
+
+    from tqdm.auto import tqdm
+
+    evaluator = _Evaluator(objective, executor, max_retries)
+    bar = tqdm(
+        total=trials,
+        initial=resumed,
+        unit="trial",
+        disable=not progress,
+        dynamic_ncols=True,
+        desc=f"{optimizer.name}",
+    )
+    try:
+        _update_bar(bar, records)
+        while len(records) < trials:
+            n = min(batch, trials - len(records))
+            round_index = len(records) // batch
+            u = optimizer.ask(n)
+            params = [space.params_from_unit(row) for row in u]
+            outcomes = evaluator.evaluate(params)
+            new = [
+                _make_record(
+                    trial=len(records) + i,
+                    round_index=round_index,
+                    u=u[i],
+                    params=params[i],
+                    outcome=outcome,
+                    error=error,
+                    attempts=attempts,
+                )
+                for i, (outcome, error, attempts) in enumerate(outcomes)
+            ]
+            optimizer.tell(u, [r["reward"] for r in new], failed=[r["failed"] for r in new])
+            records.extend(new)
+            if path is not None:
+                atomic_write_json(
+                    path,
+                    {
+                        "format": CHECKPOINT_FORMAT,
+                        "settings": settings,
+                        "optimizer_state": optimizer.state_dict(),
+                        "records": records,
+                    },
+                )
+            bar.update(n)
+            _update_bar(bar, records)
+    finally:
+        bar.close()
+        evaluator.close()
+    return _result(records, space, start, resumed, mode_keep_fraction, mode_radius)
+
+
+def _best_index(records: Sequence[Mapping[str, Any]]) -> int:
+    return int(np.argmax([r["reward"] for r in records]))
+
+
+def _update_bar(bar: Any, records: Sequence[Mapping[str, Any]]) -> None:
+    if not records or bar.disable:
+        return
+    best = records[_best_index(records)]
+    postfix = {"best": f"{best['reward']:.4f}"}
+    tau = best["metrics"].get("tau_max")
+    if isinstance(tau, int | float):
+        postfix["tau_max"] = f"{tau:.4g}"
+    failed = sum(bool(r["failed"]) for r in records)
+    if failed:
+        postfix["failed"] = str(failed)
+    bar.set_postfix(postfix, refresh=False)
+
+
+def _result(
+    records: list[dict[str, Any]],
+    space: PolicySpace,
+    start: float,
+    resumed: int,
+    keep_fraction: float,
+    radius: float,
+) -> LearningResult:
+    best = _best_index(records)
+    u = np.array([r["u"] for r in records], dtype=float).reshape(-1, space.dim)
+    rewards = np.array([r["reward"] for r in records], dtype=float)
+    failed = np.array([r["failed"] for r in records], dtype=bool)
+    modes = extract_modes(u, rewards, keep_fraction=keep_fraction, radius=radius, failed=failed)
+    return LearningResult(
+        records=records,
+        best_params=dict(records[best]["params"]),
+        best_reward=float(records[best]["reward"]),
+        best_trial=best,
+        modes=modes,
+        mode_params=[space.params_from_unit(mode.u) for mode in modes],
+        elapsed_s=time.perf_counter() - start,
+        resumed_trials=resumed,
+        space=space,
+    )
+
+
+# --- executors ------------------------------------------------------------------------------
+
+
+class DaskExecutor(Executor):
+    """A `concurrent.futures.Executor` over a Dask client that also owns the client (and a
+    LocalCluster, if it started one): `shutdown` closes them.
+
+    Args:
+        client: a connected `distributed.Client`.
+        cluster: the cluster to close on shutdown (None if the client connected elsewhere).
+    """
+
+    def __init__(self, client: Any, cluster: Any = None) -> None:
+        self.client = client
+        self.cluster = cluster
+        self._executor = client.get_executor()
+
+    def submit(self, fn: Callable[..., Any], /, *args: Any, **kwargs: Any) -> Future:
+        return self._executor.submit(fn, *args, **kwargs)
+
+    def shutdown(self, wait: bool = True, *, cancel_futures: bool = False) -> None:
+        self._executor.shutdown(wait=wait)
+        self.client.close()
+        if self.cluster is not None:
+            self.cluster.close()
+
+
+def make_executor(
+    workers: int | None = None,
+    scheduler: str | None = None,
+    *,
+    connect_timeout_s: float = 5.0,
+) -> Executor | None:
+    """Builds the executor for command-line options --workers / --scheduler.
+
+    Args:
+        workers: number of worker processes (None: serial unless a scheduler is given).
+        scheduler: None (local processes), "local" (start a Dask LocalCluster with `workers`
+            single-threaded worker processes, default os.cpu_count(), no dashboard, free
+            ports), or a scheduler address "tcp://host:port" of a running Dask cluster.
+        connect_timeout_s: how long to try reaching a remote scheduler [s].
+
+    Returns:
+        None (serial), a ProcessPoolExecutor (fork context), or a `DaskExecutor`.  Shut it down
+        (or use it as a context manager) when done.
+
+    Raises:
+        ValueError: workers < 1, or workers given together with a remote scheduler.
+        ConnectionError: the scheduler address cannot be reached within connect_timeout_s.
+    """
+    if workers is not None and (
+        isinstance(workers, bool) or int(workers) != workers or workers < 1
+    ):
+        raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+    if scheduler is None:
+        if workers is None:
+            return None
+        return ProcessPoolExecutor(int(workers), mp_context=multiprocessing.get_context("fork"))
+    import distributed
+
+    if scheduler == "local":
+        cluster = distributed.LocalCluster(
+            n_workers=int(workers) if workers is not None else os.cpu_count() or 1,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=None,
+        )
+        return DaskExecutor(distributed.Client(cluster), cluster)
+    if workers is not None:
+        raise ValueError(
+            f"workers={workers} cannot be combined with the remote scheduler {scheduler!r}: "
+            "the remote cluster decides its workers"
+        )
+    if "://" not in scheduler:
+        raise ValueError(
+            f"scheduler must be 'local' or an address like 'tcp://host:8786', got {scheduler!r}"
+        )
+    try:
+        client = distributed.Client(scheduler, timeout=connect_timeout_s)
+    except (OSError, TimeoutError) as error:
+        raise ConnectionError(
+            f"could not connect to the Dask scheduler at {scheduler} within "
+            f"{connect_timeout_s} s: {error}"
+        ) from error
+    return DaskExecutor(client)
+
+
+# --- output files ---------------------------------------------------------------------------
+
+
+def _csv_cell(value: Any) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return repr(value)
+    return str(value)
+
+
+def write_trials_csv(path: str | os.PathLike, records: Sequence[Mapping[str, Any]]) -> None:
+    """Writes the trial records as CSV (atomically), one row per trial.
+
+    Columns: trial, round, attempts, failed, reward, reason, one column per parameter (physical
+    units), u_<name> per parameter (unit coordinates), then every metric (first-seen order).
+    Floats are written with full precision (repr); booleans as true/false; None as empty.
+    """
+    param_names: list[str] = []
+    metric_names: list[str] = []
+    for record in records:
+        param_names += [k for k in record["params"] if k not in param_names]
+        metric_names += [k for k in record.get("metrics", {}) if k not in metric_names]
+    header = [
+        "trial",
+        "round",
+        "attempts",
+        "failed",
+        "reward",
+        "reason",
+        *param_names,
+        *(f"u_{name}" for name in param_names),
+        *metric_names,
+    ]
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(header)
+    for record in records:
+        u = dict(zip(param_names, record["u"], strict=False))
+        row = [
+            record["trial"],
+            record["round"],
+            record["attempts"],
+            record["failed"],
+            record["reward"],
+            record["reason"],
+        ]
+        row += [record["params"].get(name) for name in param_names]
+        row += [u.get(name) for name in param_names]
+        row += [record.get("metrics", {}).get(name) for name in metric_names]
+        writer.writerow([_csv_cell(cell) for cell in row])
+    atomic_write_text(path, buffer.getvalue())
+
+
+def _yaml_float(value: float) -> str:
+    """A YAML float literal that YAML 1.1 (PyYAML) and 1.2 (yaml-cpp, Drake) both read back
+    exactly: repr() with a '.' guaranteed in the mantissa."""
+    value = float(value)
+    if math.isnan(value):
+        return ".nan"
+    if math.isinf(value):
+        return ".inf" if value > 0 else "-.inf"
+    text = repr(value)
+    if "e" in text and "." not in text.split("e")[0]:
+        mantissa, exponent = text.split("e")
+        text = f"{mantissa}.0e{exponent}"
+    return text
+
+
+def _reflex_flow(params: Mapping[str, float]) -> str:
+    t1, t2, theta_r = to_reflex_tuple(params)
+    return f"{{t1: {_yaml_float(t1)}, t2: {_yaml_float(t2)}, theta_r: {_yaml_float(theta_r)}}}"
+
+
+def _is_reflex(params: Mapping[str, float]) -> bool:
+    return {"t1", "theta_r"} <= set(params) and bool({"duration", "t2"} & set(params))
+
+
+def best_reflex_yaml(
+    params: Mapping[str, float], *, reward: float | None = None, trial: int | None = None
+) -> str:
+    """The YAML text of one learned reflex, for the drop CLI.
+
+    The file has a single data key, readable as `reflex: {t1, t2, theta_r}` (t1, t2 in s since
+    release, theta_r in rad); the provenance (reward, trial) is in comments, so a typed loader
+    that only knows `reflex` accepts it:
+
+        # Landing reflex learned by drake_hopleg.learning
+        # reward: 0.8123 (trial 412)
+        # units: t1, t2 [s since release]; theta_r [rad, > 0 = knee retraction]
+        reflex: {t1: 0.1, t2: 0.25, theta_r: 0.3}
+
+    Args:
+        params: reflex parameters as produced by `reflex_policy_space` (t1, duration, theta_r)
+            or already as (t1, t2, theta_r).
+        reward: the reflex's reward, for the comment.
+        trial: its trial index, for the comment.
+    """
+    lines = ["# Landing reflex learned by drake_hopleg.learning"]
+    if reward is not None:
+        lines.append(
+            f"# reward: {_yaml_float(reward)}" + (f" (trial {trial})" if trial is not None else "")
+        )
+    lines.append("# units: t1, t2 [s since release]; theta_r [rad, > 0 = knee retraction]")
+    lines.append(f"reflex: {_reflex_flow(params)}")
+    return "\n".join(lines) + "\n"
+
+
+def write_best_reflex_yaml(
+    path: str | os.PathLike,
+    params: Mapping[str, float],
+    *,
+    reward: float | None = None,
+    trial: int | None = None,
+) -> None:
+    """Writes `best_reflex_yaml(...)` to `path` atomically."""
+    atomic_write_text(path, best_reflex_yaml(params, reward=reward, trial=trial))
+
+
+def modes_yaml(result: LearningResult) -> str:
+    """The YAML text of all extracted modes, best first.
+
+    Format (one list entry per mode; `reflex` for reflex spaces, else `params` with the space's
+    parameter names):
+
+        modes:
+          - reflex: {t1: 0.1, t2: 0.25, theta_r: 0.3}
+            reward: 0.8123
+            trial: 412
+            support: 37
+    """
+    lines = [
+        "# Alternative near-optimal policies (modes) found by drake_hopleg.learning,",
+        "# best first; support = number of near-optimal trials in the mode's basin.",
+        "# units: t1, t2 [s since release]; theta_r [rad]"
+        if result.mode_params and _is_reflex(result.mode_params[0])
+        else "# units: those of the policy space",
+    ]
+    lines.append("modes:" if result.modes else "modes: []")
+    for mode, params in zip(result.modes, result.mode_params, strict=True):
+        if _is_reflex(params):
+            lines.append(f"  - reflex: {_reflex_flow(params)}")
+        else:
+            inner = ", ".join(f"{k}: {_yaml_float(v)}" for k, v in params.items())
+            lines.append(f"  - params: {{{inner}}}")
+        lines.append(f"    reward: {_yaml_float(mode.reward)}")
+        lines.append(f"    trial: {mode.index}")
+        lines.append(f"    support: {mode.support}")
+    return "\n".join(lines) + "\n"
+
+
+def write_modes_yaml(path: str | os.PathLike, result: LearningResult) -> None:
+    """Writes `modes_yaml(result)` to `path` atomically."""
+    atomic_write_text(path, modes_yaml(result))

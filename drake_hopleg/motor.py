@@ -1,0 +1,103 @@
+"""The brushless DC motor M1 as a current source driven by voltage (paper eq. 3)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pydrake.common.containers import namedview
+from pydrake.systems.framework import BasicVector, LeafSystem, NumericParameterIndex
+
+from drake_hopleg.config import MotorConfig
+
+MotorParams = namedview(
+    "MotorParams", ["torque_constant", "back_emf_constant", "resistance", "inductance"])
+
+
+def motor_params_vector(motor: MotorConfig) -> np.ndarray:
+    """The numeric-parameter vector of `DcMotor` for a `MotorConfig`."""
+    return np.array([motor.torque_constant, motor.back_emf_constant, motor.resistance,
+                     motor.inductance])
+
+
+class DcMotor(LeafSystem):
+    """Armature current of a voltage-driven DC motor, discretized exactly.
+
+    L di/dt + R i = v - K_w * omega_m          (eq. 3)
+    tau_motor = K_t * i
+
+    The state (current) is advanced every `time_step` with the exact zero-order-hold solution
+    of eq. 3 for the voltage and the rotor speed held over the step,
+
+        i[n+1] = a i[n] + (1 - a) (v - K_w omega_m) / R,     a = exp(-R h / L),
+
+    so the 0.74 ms electrical time constant is resolved exactly at any step (explicit schemes
+    are unstable at 1 ms).
+
+    .. pydrake_system::
+
+        name: DcMotor
+        input_ports:
+        - voltage
+        - motor_speed
+        output_ports:
+        - current
+        - motor_torque
+
+    Ports (SI, positive = driving the knee towards flexion):
+        voltage: terminal voltage v [V].
+        motor_speed: rotor speed omega_m = dtheta_m/dt on the motor side [rad/s].
+        current: armature current i [A] (the state).
+        motor_torque: electromagnetic torque K_t i on the motor side [N m].
+
+    Numeric parameters (`MotorParams`): torque_constant K_t [N m/A], back_emf_constant K_w
+    [V s/rad], resistance R [ohm], inductance L [H].
+
+    Args:
+        motor: the default parameters.
+        time_step: the update period h [s] (the plant step).
+    """
+
+    def __init__(self, motor: MotorConfig, *, time_step: float):
+        super().__init__()
+        self._time_step = time_step
+        self._params_index = self.DeclareNumericParameter(
+            BasicVector(motor_params_vector(motor)))
+        self._current_state = self.DeclareDiscreteState(1)
+        self._voltage = self.DeclareVectorInputPort("voltage", 1)
+        self._motor_speed = self.DeclareVectorInputPort("motor_speed", 1)
+        self.DeclarePeriodicDiscreteUpdateEvent(time_step, 0.0, self._update)
+        self.DeclareStateOutputPort("current", self._current_state)
+        self.DeclareVectorOutputPort(
+            "motor_torque", 1, self._calc_motor_torque,
+            prerequisites_of_calc={self.discrete_state_ticket(self._current_state),
+                                   self.numeric_parameter_ticket(NumericParameterIndex(self._params_index)),
+                                   self._voltage.ticket(), self._motor_speed.ticket()})
+
+    @property
+    def time_step(self) -> float:
+        return self._time_step
+
+    def params_index(self) -> int:
+        """The index of the `MotorParams` numeric parameter."""
+        return self._params_index
+
+    def _update(self, context, discrete_state):
+        _, Kw, R, L = context.get_numeric_parameter(self._params_index).value()
+        i = context.get_discrete_state(self._current_state).GetAtIndex(0)
+        v = self._voltage.Eval(context)[0]
+        omega = self._motor_speed.Eval(context)[0]
+        a = math.exp(-R * self._time_step / L)
+        i_next = a * i + (1.0 - a) * (v - Kw * omega) / R
+        discrete_state.get_mutable_vector(self._current_state).SetAtIndex(0, i_next)
+
+    def _calc_motor_torque(self, context, output):
+        Kt, Kw, R, L = context.get_numeric_parameter(self._params_index).value()
+        i = context.get_discrete_state(self._current_state).GetAtIndex(0)
+        v = self._voltage.Eval(context)[0]
+        omega = self._motor_speed.Eval(context)[0]
+        h = self._time_step
+        a = math.exp(-R * h / L)
+        i_ss = (v - Kw * omega) / R
+        mean = i_ss + (i - i_ss) * (1.0 - a) * L / (R * h)
+        output.SetAtIndex(0, Kt * mean)

@@ -1,0 +1,1 @@
+"""Model resources (URDF, package.xml) of drake_hopleg; shipped in the wheel."""
