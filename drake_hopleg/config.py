@@ -23,8 +23,6 @@ Sign conventions used throughout the project (SI units):
 - Voltage and current are positive when they drive the knee towards flexion.
 """
 
-from __future__ import annotations
-
 import copy
 import dataclasses
 import math
@@ -155,6 +153,12 @@ class ControllerConfig:
                                  "within current_limit", lo=None, hi=None))
     current_limit: float = _param(17.9, unit="A", tag="[A]", lo=0.0, hi=1e3, lo_open=True,
                                   doc="peak torque / Kt; used only when current_limit_enabled")
+    sensor_delay: float = _param(0.0, unit="s", tag="[A]", lo=0.0, hi=0.05,
+                                 doc="measurement delay (whole control periods, <= max_delay)")
+    actuation_delay: float = _param(0.0, unit="s", tag="[A]", lo=0.0, hi=0.05,
+                                    doc="voltage delay (whole control periods, <= max_delay)")
+    max_delay: float = _param(0.0, unit="s", tag="[A]", lo=0.0, hi=0.05,
+                              doc="size of the delay buffers (structural; 0 = no buffers)")
 
 
 @dataclass
@@ -171,6 +175,16 @@ class ReflexConfig:
                             doc="pulse height, > 0 = retraction (0 = no reflex)")
     filter_time_constant: float = _param(0.010, unit="s", tag="[A]", lo=0.0, hi=1.0,
                                          doc="first-order low-pass time constant (0 = none)")
+    trigger: str = field(default="time", metadata=dict(
+        unit="-", tag="[A]", lo=None, hi=None, choices=("time", "contact", "torque"),
+        doc="'time': t1, t2 since release; 'contact' / 'torque': since the impact is detected "
+            "by the foot contact sensor / the knee torque sensor"))
+    detection_latency: float = _param(0.0, unit="s", tag="[A]", lo=0.0, hi=0.1,
+                                      doc="latency of the impact detection")
+    contact_force_threshold: float = _param(20.0, unit="N", tag="[A]", lo=0.0, hi=1e4,
+                                            lo_open=True, doc="contact sensor fires above this")
+    torque_threshold: float = _param(10.0, unit="N m", tag="[A]", lo=0.0, hi=1e4, lo_open=True,
+                                     doc="torque sensor fires when |tau_s| exceeds this")
 
 
 @dataclass
@@ -349,6 +363,15 @@ def validate(config: DropConfig) -> DropConfig:
         raise ConfigError("leg.thigh_com / leg.shank_com must lie on the link "
                           "(0 <= com <= length)")
     sim, ctrl = config.simulation, config.controller
+    for name in ("sensor_delay", "actuation_delay"):
+        value = getattr(ctrl, name)
+        if value > ctrl.max_delay + 1e-12:
+            raise ConfigError(f"controller.{name} = {value} s exceeds controller.max_delay = "
+                              f"{ctrl.max_delay} s (set max_delay to the largest delay studied)")
+        samples = value / ctrl.period
+        if abs(samples - round(samples)) > 1e-6:
+            raise ConfigError(f"controller.{name} = {value} s must be a whole number of "
+                              f"control periods ({ctrl.period} s)")
     ratio = ctrl.period / sim.time_step
     if abs(ratio - round(ratio)) > 1e-9 * ratio:
         raise ConfigError(f"simulation.time_step = {sim.time_step} s must divide "

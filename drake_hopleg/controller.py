@@ -13,7 +13,8 @@ from drake_hopleg.config import ControllerConfig, MotorConfig
 ControllerParams = namedview(
     "ControllerParams",
     ["position_stiffness", "position_damping", "torque_kp", "torque_ki", "knee_reference",
-     "voltage_limit", "current_limit", "back_emf_constant", "resistance"])
+     "voltage_limit", "current_limit", "back_emf_constant", "resistance", "sensor_delay_samples",
+     "actuation_delay_samples"])
 
 # Discrete state of the controller: what it holds between samples.
 ControllerState = namedview(
@@ -29,7 +30,18 @@ def controller_params_vector(controller: ControllerConfig, motor: MotorConfig) -
     current_limit = c.current_limit if c.current_limit_enabled else math.inf
     return np.array([c.position_stiffness, c.position_damping, c.torque_kp, c.torque_ki,
                      c.knee_reference, c.voltage_limit, current_limit,
-                     motor.back_emf_constant, motor.resistance])
+                     motor.back_emf_constant, motor.resistance,
+                     delay_samples(c.sensor_delay, c.period),
+                     delay_samples(c.actuation_delay, c.period)])
+
+
+def delay_samples(delay: float, period: float) -> int:
+    """A delay [s] as a whole number of control periods."""
+    return int(round(delay / period))
+
+
+# One buffered measurement: q, dq, tau_s, reflex offset, omega_m.
+_MEASUREMENT_SIZE = 5
 
 
 class ImpedanceController(LeafSystem):
@@ -71,7 +83,8 @@ class ImpedanceController(LeafSystem):
 
     Numeric parameters (`ControllerParams`): K_p [N m/rad], K_d [N m s/rad], k_p [V/(N m)],
     k_i [V/(N m s)], knee_reference [rad], voltage_limit [V], current_limit [A] (inf = off),
-    back_emf_constant [V s/rad] and resistance [ohm] of the motor (for the current limit).
+    back_emf_constant [V s/rad] and resistance [ohm] of the motor (for the current limit),
+    sensor_delay_samples and actuation_delay_samples [periods].
 
     Args:
         controller: default gains and limits; its `period` is structural.
@@ -86,6 +99,12 @@ class ImpedanceController(LeafSystem):
         initial = np.zeros(len(ControllerState._fields))
         initial[ControllerState._fields.index("sample_time")] = _NEVER
         self._state_index = self.DeclareDiscreteState(initial)
+        self._buffer_size = delay_samples(controller.max_delay, self._period)
+        self._buffer_index = None
+        if self._buffer_size > 0:
+            # Past measurements (newest first) and past voltages (newest first); NaN = none yet.
+            self._buffer_index = self.DeclareDiscreteState(
+                np.full(self._buffer_size * (_MEASUREMENT_SIZE + 1), np.nan))
         self._knee_state = self.DeclareVectorInputPort("knee_state", 2)
         self._measured_torque = self.DeclareVectorInputPort("measured_torque", 1)
         self._reference_offset = self.DeclareVectorInputPort("knee_reference_offset", 1)
@@ -93,7 +112,7 @@ class ImpedanceController(LeafSystem):
         self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update)
         inputs = {port.ticket() for port in (self._knee_state, self._measured_torque,
                                              self._reference_offset, self._motor_speed)}
-        state_and_params = {self.discrete_state_ticket(self._state_index),
+        state_and_params = {self.all_state_ticket(),
                             self.numeric_parameter_ticket(
                                 NumericParameterIndex(self._params_index))}
         self._torque_loop = self.DeclareVectorOutputPort(
@@ -116,19 +135,40 @@ class ImpedanceController(LeafSystem):
         k = round(t / self._period)
         return abs(t - k * self._period) <= 1e-9 * max(1.0, t)
 
+    def _measurement(self, context) -> tuple[float, float, float, float, float]:
+        """(q, dq, tau_s, reflex offset, omega_m) at this instant."""
+        q, qdot = self._knee_state.Eval(context)
+        return (q, qdot, self._measured_torque.Eval(context)[0],
+                self._reference_offset.Eval(context)[0], self._motor_speed.Eval(context)[0])
+
+    def _delayed_measurement(self, context, n_s: int):
+        if n_s <= 0 or self._buffer_index is None:
+            return self._measurement(context)
+        buffer = context.get_discrete_state(self._buffer_index).value()
+        k = min(n_s, self._buffer_size) - 1
+        old = buffer[k * _MEASUREMENT_SIZE:(k + 1) * _MEASUREMENT_SIZE]
+        if np.isnan(old[0]):  # not that many samples yet: the oldest one there is
+            valid = np.flatnonzero(~np.isnan(buffer[:self._buffer_size * _MEASUREMENT_SIZE:
+                                                    _MEASUREMENT_SIZE]))
+            if valid.size == 0:
+                return self._measurement(context)
+            j = valid[-1]
+            old = buffer[j * _MEASUREMENT_SIZE:(j + 1) * _MEASUREMENT_SIZE]
+        return tuple(old)
+
     def _calc_torque_loop(self, context, output):
         """[v, e, tau_ref, saturated, v_unsat] for the measurements and integral in `context`."""
         (Kp, Kd, kp, ki, knee_reference, voltage_limit, current_limit, back_emf_constant,
-         resistance) = context.get_numeric_parameter(self._params_index).value()
+         resistance, n_s, _) = context.get_numeric_parameter(self._params_index).value()
         integral = context.get_discrete_state(self._state_index).GetAtIndex(0)
-        q, qdot = self._knee_state.Eval(context)
-        theta_ref = knee_reference + self._reference_offset.Eval(context)[0]
+        q, qdot, tau_s, offset, omega_m = self._delayed_measurement(context, int(n_s))
+        theta_ref = knee_reference + offset
         tau_ref = Kp * (theta_ref - q) - Kd * qdot
-        error = tau_ref - self._measured_torque.Eval(context)[0]
+        error = tau_ref - tau_s
         v_unsat = kp * error + ki * integral
         hi, lo = voltage_limit, -voltage_limit
         if current_limit != math.inf:
-            back_emf = back_emf_constant * self._motor_speed.Eval(context)[0]
+            back_emf = back_emf_constant * omega_m
             hi = min(hi, back_emf + resistance * current_limit)
             lo = min(max(lo, back_emf - resistance * current_limit), hi)
         v = min(max(v_unsat, lo), hi)
@@ -142,12 +182,33 @@ class ImpedanceController(LeafSystem):
             integral += error * self._period
         discrete_state.get_mutable_vector(self._state_index).SetFromVector(
             [integral, v, context.get_time(), tau_ref, saturated])
+        if self._buffer_index is not None:
+            n, m = self._buffer_size, _MEASUREMENT_SIZE
+            old = context.get_discrete_state(self._buffer_index).value()
+            new = np.empty_like(old)
+            new[m:n * m] = old[:(n - 1) * m]
+            new[:m] = self._measurement(context)
+            new[n * m + 1:] = old[n * m:-1]
+            new[n * m] = v
+            discrete_state.get_mutable_vector(self._buffer_index).SetFromVector(new)
 
     def _calc_voltage(self, context, output):
         t = context.get_time()
         state = context.get_discrete_state(self._state_index)
-        if state.GetAtIndex(2) != t and self._is_sample_time(t):
-            # The sample at t has not been taken yet (we are before its update): compute it.
-            output.SetAtIndex(0, self._torque_loop.Eval(context)[0])
-        else:
-            output.SetAtIndex(0, state.GetAtIndex(1))
+        before_sample = state.GetAtIndex(2) != t and self._is_sample_time(t)
+        n_a = 0
+        if self._buffer_index is not None:
+            n_a = int(context.get_numeric_parameter(self._params_index).GetAtIndex(10))
+        if n_a <= 0:
+            if before_sample:
+                # The sample at t has not been taken yet (we are before its update): compute it.
+                output.SetAtIndex(0, self._torque_loop.Eval(context)[0])
+            else:
+                output.SetAtIndex(0, state.GetAtIndex(1))
+            return
+        # Delayed actuation: the voltage computed n_a samples before the current hold interval.
+        voltages = context.get_discrete_state(self._buffer_index).value()[
+            self._buffer_size * _MEASUREMENT_SIZE:]
+        k = n_a - 1 if before_sample else n_a
+        v = voltages[k] if k < self._buffer_size else math.nan
+        output.SetAtIndex(0, 0.0 if math.isnan(v) else v)

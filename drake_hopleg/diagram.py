@@ -1,6 +1,7 @@
 """The one builder of the drop diagram.
 
     ReflexGenerator --knee_reference_offset--> ImpedanceController --voltage--> DcMotor
+    (GroundReactionSensor and the torque sensor feed the ReflexGenerator's impact detector)
     DcMotor --motor_torque--> SeriesElasticTransmission --link_torque--> MultibodyPlant (knee)
     MultibodyPlant --state--> knee_state_selector --knee_state--> controller, transmission
     SeriesElasticTransmission --deflection_torque--> controller; --motor_state-->
@@ -37,6 +38,7 @@ LOG_CHANNELS: tuple[tuple[str, int], ...] = (
     ("deflection_torque", 1),
     ("controller_state", len(ControllerState._fields)),
     ("reflex", 1),
+    ("detection_time", 1),
     ("ground_reaction_force", 2),  # F_x, F_z
 )
 
@@ -76,7 +78,7 @@ def structural_key(config: DropConfig) -> tuple:
     """
     return (dataclasses.astuple(config.leg), dataclasses.astuple(config.ground),
             config.simulation.time_step, config.simulation.log_period, config.controller.period,
-            config.scenario.gravity)
+            config.controller.max_delay, config.scenario.gravity)
 
 
 def _add_leg(parser: Parser, leg: LegConfig, ground: GroundConfig):
@@ -86,7 +88,7 @@ def _add_leg(parser: Parser, leg: LegConfig, ground: GroundConfig):
     return parser.AddModelsFromString(leg_urdf(leg, ground), "urdf")[0]
 
 
-def make_drop_diagram(config: DropConfig, *, meshcat=None):
+def make_drop_diagram(config: DropConfig, *, meshcat=None, export_applied_force: bool = False):
     """Builds the drop diagram for `config` and returns (diagram, DropDiagramHandles).
 
     Args:
@@ -94,6 +96,10 @@ def make_drop_diagram(config: DropConfig, *, meshcat=None):
             only provides the defaults of the numeric parameters.
         meshcat: an optional `pydrake.geometry.Meshcat` to visualize the leg and its contact
             forces on.
+        export_applied_force: also export the plant's applied generalized force input as the
+            diagram input port "applied_generalized_force" (3-vector [F_z (N), tau_hip (N m),
+            tau_knee (N m)] in the plant's velocity order), e.g. for a force at the foot mapped
+            through the foot Jacobian (J^T F) in a frequency-response study.  Unconnected = 0.
     """
     sim = config.simulation
     builder = DiagramBuilder()
@@ -123,7 +129,8 @@ def make_drop_diagram(config: DropConfig, *, meshcat=None):
     selector[1, nq + knee.velocity_start()] = 1.0
     knee_state = builder.AddNamedSystem("knee_state_selector", MatrixGain(selector))
 
-    reflex = builder.AddNamedSystem("reflex", ReflexGenerator(config.reflex))
+    reflex = builder.AddNamedSystem(
+        "reflex", ReflexGenerator(config.reflex, period=config.controller.period))
     controller = builder.AddNamedSystem(
         "impedance_controller", ImpedanceController(config.controller, config.motor))
     motor = builder.AddNamedSystem("dc_motor", DcMotor(config.motor, time_step=sim.time_step))
@@ -148,6 +155,10 @@ def make_drop_diagram(config: DropConfig, *, meshcat=None):
     connect(motor.GetOutputPort("motor_torque"), transmission.GetInputPort("motor_torque"))
     connect(transmission.GetOutputPort("link_torque"), plant.get_actuation_input_port())
     connect(plant.get_contact_results_output_port(), ground_sensor.GetInputPort("contact_results"))
+    connect(ground_sensor.GetOutputPort("ground_reaction_force"),
+            reflex.GetInputPort("ground_reaction_force"))
+    connect(transmission.GetOutputPort("deflection_torque"),
+            reflex.GetInputPort("measured_torque"))
 
     mux = builder.AddNamedSystem("drop_log_mux", Multiplexer([size for _, size in LOG_CHANNELS]))
     sources = dict(
@@ -158,6 +169,7 @@ def make_drop_diagram(config: DropConfig, *, meshcat=None):
         deflection_torque=transmission.GetOutputPort("deflection_torque"),
         controller_state=controller.GetOutputPort("controller_state"),
         reflex=reflex.GetOutputPort("knee_reference_offset"),
+        detection_time=reflex.GetOutputPort("detection_time"),
         ground_reaction_force=ground_sensor.GetOutputPort("ground_reaction_force"),
     )
     for index, (name, _) in enumerate(LOG_CHANNELS):
@@ -176,6 +188,10 @@ def make_drop_diagram(config: DropConfig, *, meshcat=None):
             builder, plant, meshcat,
             ContactVisualizerParams(newtons_per_meter=2000.0, radius=0.004))
         visualizer = True
+
+    if export_applied_force:
+        builder.ExportInput(plant.get_applied_generalized_force_input_port(),
+                            "applied_generalized_force")
 
     diagram = builder.Build()
     diagram.set_name("hopleg_drop")

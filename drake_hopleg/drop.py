@@ -26,7 +26,9 @@ from drake_hopleg.transmission import transmission_params_vector
 
 # Thresholds of the validity checks.
 CONTACT_FORCE_THRESHOLD = 1e-6  # N: a normal force above this is contact
-MAX_FOOT_PENETRATION_FRACTION = 1.0  # of the foot radius: deeper means the ground gave way
+# The point-contact ground is a compliant layer: 18.5 mm compression is the analytic peak of a
+# 0.2 m drop.  Deeper than this, the linear ground law (and a real floor) is out of its range.
+MAX_GROUND_COMPRESSION = 0.05  # m
 
 
 @dataclass
@@ -55,6 +57,7 @@ class DropTimeSeries:
     torque_reference: np.ndarray  # tau_ref of the outer PD [N m]
     reflex: np.ndarray  # smoothed knee reference offset [rad]
     pulse: np.ndarray  # ideal reflex pulse [rad]
+    detection_time: np.ndarray  # reflex time origin t0 [s]; -1 before a detected impact
     grf_normal: np.ndarray  # F_z [N]
     grf_tangential: np.ndarray  # F_x [N]
 
@@ -155,7 +158,7 @@ def flight_start_time(config: DropConfig) -> float:
         return 0.0
     start = predicted_touchdown_time(config) - sim.fast_forward_margin
     reflex = config.reflex
-    if reflex.theta_r != 0.0 and reflex.t2 > reflex.t1:
+    if reflex.trigger == "time" and reflex.theta_r != 0.0 and reflex.t2 > reflex.t1:
         start = min(start, reflex.t1)
     start = min(start, config.scenario.horizon)
     period = config.controller.period
@@ -268,8 +271,8 @@ class DropSimulator:
             voltage_saturated=ctrl[fields.index("saturated")],
             torque_reference=ctrl[fields.index("torque_reference")],
             reflex=data[s["reflex"]][0],
-            pulse=np.where((t >= config.reflex.t1) & (t < config.reflex.t2),
-                           config.reflex.theta_r, 0.0),
+            pulse=_pulse_series(t, config, data[s["detection_time"]][0]),
+            detection_time=data[s["detection_time"]][0],
             grf_normal=grf[1], grf_tangential=grf[0])
 
 
@@ -290,7 +293,16 @@ class DropSimulator:
         pre[s["plant_state"]] = state
         pre[s["motor_state"].start] = config.transmission.gear_ratio * q_knee
         pre[s["controller_state"].start + 2] = -1.0  # no sample taken
+        pre[s["detection_time"].start] = 0.0 if config.reflex.trigger == "time" else -1.0
         return np.concatenate([t_pre, t]), np.concatenate([pre, data], axis=1)
+
+
+def _pulse_series(t: np.ndarray, config: DropConfig, detection_time: np.ndarray) -> np.ndarray:
+    """The ideal reflex pulse on the logged time grid (from the logged time origin)."""
+    r = config.reflex
+    since = t - detection_time
+    on = (detection_time >= 0.0) & (since >= r.t1) & (since < r.t2)
+    return np.where(on, r.theta_r, 0.0)
 
 
 def compute_metrics(series: DropTimeSeries, config: DropConfig, *,
@@ -324,9 +336,10 @@ def compute_metrics(series: DropTimeSeries, config: DropConfig, *,
     else:
         peak_100, slip = math.nan, math.nan
     penetration = float(max(0.0, -np.min(clearance))) if clearance.size else 0.0
-    if penetration > MAX_FOOT_PENETRATION_FRACTION * config.leg.foot_radius:
+    if penetration > MAX_GROUND_COMPRESSION:
         reasons.append(f"foot penetrated {penetration * 1e3:.1f} mm into the ground "
-                       f"(more than its {config.leg.foot_radius * 1e3:.0f} mm radius)")
+                       f"(more than the {MAX_GROUND_COMPRESSION * 1e3:.0f} mm the ground law "
+                       "is valid for)")
     leg = config.leg
     margin = 1e-3
     knee_at_limit = bool(np.any(series.knee_angle <= leg.knee_lower_limit + margin)

@@ -10,12 +10,20 @@ from pydrake.systems.framework import BasicVector, LeafSystem, NumericParameterI
 
 from drake_hopleg.config import ReflexConfig
 
-ReflexParams = namedview("ReflexParams", ["t1", "t2", "theta_r", "filter_time_constant"])
+ReflexParams = namedview(
+    "ReflexParams",
+    ["t1", "t2", "theta_r", "filter_time_constant", "trigger", "detection_latency",
+     "contact_force_threshold", "torque_threshold"])
+
+TRIGGERS = ("time", "contact", "torque")
+_NOT_DETECTED = -1.0
 
 
 def reflex_params_vector(reflex: ReflexConfig) -> np.ndarray:
-    """The numeric-parameter vector of `ReflexGenerator`."""
-    return np.array([reflex.t1, reflex.t2, reflex.theta_r, reflex.filter_time_constant])
+    """The numeric-parameter vector of `ReflexGenerator` (trigger as its index in TRIGGERS)."""
+    return np.array([reflex.t1, reflex.t2, reflex.theta_r, reflex.filter_time_constant,
+                     float(TRIGGERS.index(reflex.trigger)), reflex.detection_latency,
+                     reflex.contact_force_threshold, reflex.torque_threshold])
 
 
 def filtered_pulse(t, t1: float, t2: float, theta_r: float, time_constant: float):
@@ -38,50 +46,109 @@ def filtered_pulse(t, t1: float, t2: float, theta_r: float, time_constant: float
 
 
 class ReflexGenerator(LeafSystem):
-    """The landing reflex of Fig. 6 as a knee-reference offset (a pure function of time).
+    """The landing reflex of Fig. 6 as a knee-reference offset.
 
-    pulse(t) = theta_r for t1 <= t < t2, else 0     (t in seconds since release)
-    T dy/dt + y = pulse,  y(0) = 0                  (first-order low-pass, solved in closed form)
+    pulse(t) = theta_r for t1 <= t - t0 < t2, else 0
+    T dy/dt + y = pulse,  y = 0 before the pulse    (first-order low-pass, solved in closed form)
 
-    The output is exact at any time, so the controller's 1 kHz sampling is the only
-    discretization.  theta_r > 0 asks for more knee flexion (a retraction).
+    t0 = 0 (release) with trigger "time", the paper's policy that does not know the impact.
+    With trigger "contact" or "torque" t0 is the time the impact is detected: at the first
+    control sample at which the foot contact sensor reads F_z > contact_force_threshold, or
+    the knee torque sensor reads |tau_s| > torque_threshold (tau_s is zero in flight), plus
+    detection_latency.  The detector runs at the control period, so the controller, which
+    samples at the same instants, sees the reflex start one period after the crossing at the
+    earliest.  theta_r > 0 asks for more knee flexion (a retraction).
 
     .. pydrake_system::
 
         name: ReflexGenerator
+        input_ports:
+        - ground_reaction_force
+        - measured_torque
         output_ports:
         - knee_reference_offset
         - pulse
+        - detection_time
 
     Ports:
+        ground_reaction_force: [F_x, F_z] [N] (only F_z, the contact sensor, is used).
+        measured_torque: tau_s, the knee torque sensor [N m].
         knee_reference_offset: y(t), the smoothed reflex [rad].
         pulse: the ideal pulse [rad].
+        detection_time: t0 [s]; -1 while no impact has been detected (always 0 for "time").
 
-    Numeric parameters (`ReflexParams`): t1 [s], t2 [s], theta_r [rad], filter_time_constant T [s].
+    Numeric parameters (`ReflexParams`): t1 [s], t2 [s], theta_r [rad], filter_time_constant
+    T [s], trigger (index in TRIGGERS), detection_latency [s], contact_force_threshold [N],
+    torque_threshold [N m].
+
+    Args:
+        reflex: the default parameters.
+        period: the detector's sampling period [s] (the control period).
     """
 
-    def __init__(self, reflex: ReflexConfig):
+    def __init__(self, reflex: ReflexConfig, *, period: float):
         super().__init__()
         self._params_index = self.DeclareNumericParameter(
             BasicVector(reflex_params_vector(reflex)))
-        tickets = {self.time_ticket(), self.numeric_parameter_ticket(NumericParameterIndex(self._params_index))}
+        self._detection = self.DeclareDiscreteState([_NOT_DETECTED])
+        self._grf = self.DeclareVectorInputPort("ground_reaction_force", 2)
+        self._measured_torque = self.DeclareVectorInputPort("measured_torque", 1)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._detect)
+        tickets = {self.time_ticket(), self.numeric_parameter_ticket(
+            NumericParameterIndex(self._params_index)),
+            self.discrete_state_ticket(self._detection)}
         self.DeclareVectorOutputPort("knee_reference_offset", 1, self._calc_offset,
                                      prerequisites_of_calc=tickets)
         self.DeclareVectorOutputPort("pulse", 1, self._calc_pulse,
+                                     prerequisites_of_calc=tickets)
+        self.DeclareVectorOutputPort("detection_time", 1, self._calc_detection_time,
                                      prerequisites_of_calc=tickets)
 
     def params_index(self) -> int:
         """The index of the `ReflexParams` numeric parameter."""
         return self._params_index
 
+    def _origin(self, context, trigger: float) -> float:
+        """t0, or None when the triggering impact has not been detected yet."""
+        if trigger == 0.0:
+            return 0.0
+        detected = context.get_discrete_state(self._detection).GetAtIndex(0)
+        return None if detected == _NOT_DETECTED else detected
+
+    def _detect(self, context, discrete_state):
+        (_, _, _, _, trigger, latency, force_threshold,
+         torque_threshold) = context.get_numeric_parameter(self._params_index).value()
+        if trigger == 0.0:
+            return
+        if context.get_discrete_state(self._detection).GetAtIndex(0) != _NOT_DETECTED:
+            return
+        if trigger == 1.0:
+            fired = self._grf.Eval(context)[1] > force_threshold
+        else:
+            fired = abs(self._measured_torque.Eval(context)[0]) > torque_threshold
+        if fired:
+            discrete_state.get_mutable_vector(self._detection).SetAtIndex(
+                0, context.get_time() + latency)
+
     def _calc_offset(self, context, output):
-        t1, t2, theta_r, T = context.get_numeric_parameter(self._params_index).value()
-        output.SetAtIndex(0, _filtered_pulse_scalar(context.get_time(), t1, t2, theta_r, T))
+        t1, t2, theta_r, T, trigger = context.get_numeric_parameter(
+            self._params_index).value()[:5]
+        t0 = self._origin(context, trigger)
+        t = context.get_time()
+        output.SetAtIndex(0, 0.0 if t0 is None else
+                          _filtered_pulse_scalar(t - t0, t1, t2, theta_r, T))
 
     def _calc_pulse(self, context, output):
-        t1, t2, theta_r, _ = context.get_numeric_parameter(self._params_index).value()
+        t1, t2, theta_r, _, trigger = context.get_numeric_parameter(
+            self._params_index).value()[:5]
+        t0 = self._origin(context, trigger)
         t = context.get_time()
-        output.SetAtIndex(0, theta_r if t1 <= t < t2 else 0.0)
+        output.SetAtIndex(0, theta_r if t0 is not None and t1 <= t - t0 < t2 else 0.0)
+
+    def _calc_detection_time(self, context, output):
+        trigger = context.get_numeric_parameter(self._params_index).GetAtIndex(4)
+        t0 = self._origin(context, trigger)
+        output.SetAtIndex(0, _NOT_DETECTED if t0 is None else t0)
 
 
 def _filtered_pulse_scalar(t: float, t1: float, t2: float, theta_r: float, T: float) -> float:

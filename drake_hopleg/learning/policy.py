@@ -175,7 +175,7 @@ class PolicySpace:
             column = int(np.nonzero(bad.reshape(-1, self.dim).any(axis=0))[0][0])
             parameter = self._parameters[column]
             offending = values.reshape(-1, self.dim)[:, column]
-            offending = offending[bad.reshape(-1, self.dim)[:, column]][0]
+            offending = float(offending[bad.reshape(-1, self.dim)[:, column]][0])
             if what == "unit":
                 raise ValueError(
                     f"unit coordinate of parameter {parameter.name!r} must lie in [0, 1], got "

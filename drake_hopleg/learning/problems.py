@@ -157,6 +157,12 @@ class ProblemObjective:
         self.parameter = parameter
         self.failure_interval = failure_interval
 
+    def __repr__(self) -> str:
+        return (
+            f"ProblemObjective({self.problem!r}, parameter={self.parameter!r}, "
+            f"failure_interval={self.failure_interval!r})"
+        )
+
     def __call__(self, params: Mapping[str, float]) -> dict[str, float | bool | str]:
         problem = PROBLEMS[self.problem]
         x = float(params[self.parameter])

@@ -138,7 +138,9 @@ class _Evaluator:
 
     def _replace_broken_pool(self) -> None:
         old = self.executor
-        if not isinstance(old, ProcessPoolExecutor):
+        # `_broken` (CPython) is False while the pool works; a failure of an earlier pool
+        # reported after its replacement must not replace the healthy one again.
+        if not isinstance(old, ProcessPoolExecutor) or getattr(old, "_broken", True) is False:
             return
         old.shutdown(wait=False)
         self.executor = ProcessPoolExecutor(
@@ -256,6 +258,10 @@ def _make_record(
 
 
 def _objective_name(objective: Objective) -> str:
+    """Identifies the objective in the checkpoint: its own repr() if its class defines one
+    (e.g. `ProblemObjective('C1', ...)`), else the qualified name of the function or class."""
+    if not hasattr(objective, "__qualname__") and type(objective).__repr__ is not object.__repr__:
+        return repr(objective)
     target = objective if hasattr(objective, "__qualname__") else type(objective)
     return f"{getattr(target, '__module__', '?')}.{getattr(target, '__qualname__', '?')}"
 

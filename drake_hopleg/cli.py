@@ -1,0 +1,51 @@
+"""The `hopleg` command: one subcommand per job, each a module with its own `main(argv)`.
+
+    hopleg drop       one drop, metrics table, time series, Fig. 8-style plot
+    hopleg diagram    write diagrams/drop_diagram.dot and .svg
+    hopleg bench      drop speed and accuracy benchmark
+    hopleg model      regenerate urdf/hopleg.urdf from the default configuration
+    hopleg learn      learn the landing reflex with RLPF (or a baseline)
+    hopleg sweep      the safe-landing envelope
+    hopleg view       meshcat playback of a drop (and an offline HTML file)
+    hopleg reproduce  every study of the paper into one report
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+
+COMMANDS: dict[str, tuple[str, str]] = {
+    "drop": ("drake_hopleg.commands.drop", "one drop: metrics, time series, Fig. 8-style plot"),
+    "diagram": ("drake_hopleg.commands.diagram", "export the drop diagram (.dot, .svg)"),
+    "bench": ("drake_hopleg.commands.bench", "drop speed and accuracy benchmark"),
+    "model": ("drake_hopleg.commands.model", "regenerate urdf/hopleg.urdf"),
+    "learn": ("drake_hopleg.learning.cli", "learn the landing reflex (RLPF, baselines)"),
+    "sweep": ("drake_hopleg.envelope", "safe-landing envelope sweep"),
+    "view": ("drake_hopleg.playback", "meshcat playback of a drop"),
+    "reproduce": ("drake_hopleg.reproduce", "run every study into one report"),
+}
+
+
+def _usage() -> str:
+    lines = ["usage: hopleg COMMAND [options]   (hopleg COMMAND --help for its options)", "",
+             "commands:"]
+    lines += [f"  {name:<10} {text}" for name, (_, text) in COMMANDS.items()]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] in ("-h", "--help"):
+        print(_usage())
+        return 0
+    name, rest = argv[0], argv[1:]
+    if name not in COMMANDS:
+        print(f"hopleg: unknown command {name!r}\n\n{_usage()}", file=sys.stderr)
+        return 2
+    module = importlib.import_module(COMMANDS[name][0])
+    return int(module.main(rest) or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Subcommands of `hopleg` that belong to the drop simulator."""

@@ -1,0 +1,146 @@
+"""hopleg drop: simulate one drop, print its metrics, write its time series, config and plot."""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import math
+import sys
+from pathlib import Path
+
+from drake_hopleg.config import CASES, ConfigError, DropConfig, config_to_yaml, load_config, \
+    make_case, validate
+from drake_hopleg.fileio import atomic_save_npz, atomic_savefig, atomic_write_text
+
+
+def parse_reflex(text: str) -> tuple[float, float, float]:
+    """'t1,t2,theta' [s, s, rad] -> a tuple, with a clear error."""
+    parts = text.split(",")
+    try:
+        values = tuple(float(p) for p in parts)
+    except ValueError:
+        values = ()
+    if len(values) != 3 or not all(math.isfinite(v) for v in values):
+        raise ConfigError(f"--reflex: expected t1,t2,theta_r (three numbers), got {text!r}")
+    return values  # type: ignore[return-value]
+
+
+def read_reflex_file(path: str | Path) -> tuple[float, float, float]:
+    """A reflex YAML (t1, t2, theta_r at the top level or under `reflex:`)."""
+    import yaml
+
+    try:
+        data = yaml.safe_load(Path(path).read_text(encoding="utf-8"))
+    except (OSError, yaml.YAMLError) as err:
+        raise ConfigError(f"--reflex-file: cannot read {path}: {err}") from err
+    if isinstance(data, dict) and isinstance(data.get("reflex"), dict):
+        data = data["reflex"]
+    try:
+        return tuple(float(data[k]) for k in ("t1", "t2", "theta_r"))  # type: ignore
+    except (TypeError, KeyError, ValueError) as err:
+        raise ConfigError(f"--reflex-file: {path} needs numbers t1, t2, theta_r") from err
+
+
+def config_from_args(args) -> DropConfig:
+    """The config of `--case`, `--config`, `--height` and `--reflex/--reflex-file`."""
+    config = make_case(args.case)
+    if args.config:
+        config = load_config(args.config, base=config)
+    if args.height is not None:
+        config.scenario.drop_height = args.height
+    reflex = None
+    if getattr(args, "reflex", None):
+        reflex = parse_reflex(args.reflex)
+    elif getattr(args, "reflex_file", None):
+        reflex = read_reflex_file(args.reflex_file)
+    if reflex is not None:
+        config.reflex.t1, config.reflex.t2, config.reflex.theta_r = reflex
+    return validate(config)
+
+
+def add_drop_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--case", choices=CASES, default="compliant",
+                        help="the paper's named case (default: compliant)")
+    parser.add_argument("--config", help="YAML file of overrides on top of the case")
+    parser.add_argument("--height", type=float, help="drop clearance [m] (default 0.2)")
+    group = parser.add_mutually_exclusive_group()
+    group.add_argument("--reflex", help="t1,t2,theta_r [s since release, s, rad > 0 retracts]")
+    group.add_argument("--reflex-file", help="YAML with t1, t2, theta_r (e.g. best_reflex.yaml)")
+
+
+def metrics_table(metrics) -> str:
+    rows = [
+        ("impact time", metrics.impact_time * 1e3, "ms"),
+        ("peak GRF", metrics.peak_grf, "N"),
+        ("peak GRF, 100 ms after impact", metrics.peak_grf_100ms, "N"),
+        ("peak |link torque| tau*", metrics.peak_link_torque, "N m"),
+        ("  its time after impact", metrics.peak_link_torque_time_after_impact * 1e3, "ms"),
+        ("peak reflected motor torque", metrics.peak_motor_torque_reflected, "N m"),
+        ("peak current", metrics.peak_current, "A"),
+        ("knee angle min", math.degrees(metrics.min_knee_angle), "deg"),
+        ("knee angle max", math.degrees(metrics.max_knee_angle), "deg"),
+        ("time in voltage saturation", 100 * metrics.voltage_saturation_fraction, "%"),
+        ("foot slip", metrics.foot_slip * 1e3, "mm"),
+        ("reward exp(-c tau*)", metrics.reward, "-"),
+    ]
+    lines = [f"{name:<32} {value:>10.4g} {unit}" for name, value, unit in rows]
+    lines.append(f"{'failed':<32} {str(metrics.failed):>10} {metrics.reason}")
+    return "\n".join(lines)
+
+
+def write_series(series, out: Path) -> None:
+    data = series.as_dict()
+    atomic_save_npz(out / "timeseries.npz", **data)
+    buffer = io.StringIO()
+    writer = csv.writer(buffer)
+    names = list(data)
+    writer.writerow(names)
+    for row in zip(*(data[n] for n in names), strict=True):
+        writer.writerow([f"{x:.9g}" for x in row])
+    atomic_write_text(out / "timeseries.csv", buffer.getvalue())
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="hopleg drop", description=__doc__)
+    add_drop_arguments(parser)
+    parser.add_argument("--out", default="results/drop", help="output folder")
+    parser.add_argument("--no-plot", action="store_true", help="skip the figure")
+    args = parser.parse_args(argv)
+    try:
+        config = config_from_args(args)
+    except ConfigError as err:
+        print(f"hopleg drop: {err}", file=sys.stderr)
+        return 2
+    from drake_hopleg.drop import simulate_drop
+
+    result = simulate_drop(config)
+    print(f"{args.case} drop from {config.scenario.drop_height:.3f} m, reflex "
+          f"(t1, t2, theta_r) = ({config.reflex.t1:g} s, {config.reflex.t2:g} s, "
+          f"{config.reflex.theta_r:g} rad); {result.wall_time * 1e3:.0f} ms wall")
+    print(metrics_table(result.metrics))
+    out = Path(args.out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        print(f"hopleg drop: --out {out}: {err.strerror}", file=sys.stderr)
+        return 2
+    write_series(result.series, out)
+    atomic_write_text(out / "config.yaml", config_to_yaml(config))
+    import json
+
+    atomic_write_text(out / "metrics.json", json.dumps(result.metrics.as_dict(), indent=2) + "\n")
+    if not args.no_plot:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        from drake_hopleg.plots import plot_drop
+
+        figure = plot_drop(result.series, result.metrics, config,
+                           title=f"{args.case} joint drop (cf. paper Fig. "
+                                 f"{8 if args.case == 'compliant' else 9})")
+        atomic_savefig(figure, out / "drop.png", dpi=120)
+        atomic_savefig(figure, out / "drop.svg")
+    print(f"wrote {out}/timeseries.npz, timeseries.csv, config.yaml, metrics.json"
+          + ("" if args.no_plot else ", drop.png, drop.svg"))
+    return 0 if not result.metrics.failed else 1

@@ -1,0 +1,20 @@
+"""hopleg model: regenerate urdf/hopleg.urdf from the default configuration."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from drake_hopleg.config import GroundConfig, LegConfig
+from drake_hopleg.fileio import atomic_write_text
+from drake_hopleg.model import leg_urdf, model_directory
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="hopleg model", description=__doc__)
+    parser.add_argument("--out", default=None, help="file to write (default: the model folder)")
+    args = parser.parse_args(argv)
+    path = Path(args.out) if args.out else model_directory() / "hopleg.urdf"
+    atomic_write_text(path, leg_urdf(LegConfig(), GroundConfig()))
+    print(f"wrote {path}")
+    return 0

@@ -1,0 +1,413 @@
+"""Meshcat playback of one drop: the leg, its contact force, and its torques against the limits.
+
+    hopleg view --case compliant|rigid [--config F] [--height H]
+                [--reflex t1,t2,theta_r | --reflex-file best.yaml] [--html out.html] [--no-serve]
+
+The whole fall is simulated (no closed-form fast-forward) and recorded into a Meshcat animation:
+the leg (Drake's default visualizer), the ground reaction force (ContactVisualizer, red arrow) and,
+to the right of the leg, a torque chart: |link torque| tau (blue) and |reflected motor torque|
+N K_t i (orange) against time, each with its safety limit (thin line of the same colour), a
+cursor that sweeps the chart in step with the leg and a dot riding each trace, so one sees when
+the peak happens.  The camera is orthographic on the x-z plane (`Set2dRenderMode`).
+
+`record_drop_html(config, reflex, path=...)` writes the recording as one self-contained HTML file
+(`Meshcat.StaticHtml()`, three.js inlined: it opens offline).  The file plays in slow motion
+(`SLOW_MOTION`, set through the Animations > default > timeScale control of the page) and carries a
+caption with the case and the peaks.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import html
+import math
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from drake_hopleg.config import CASES, ConfigError, DropConfig, load_config, make_case, validate
+from drake_hopleg.fileio import atomic_write_text
+
+FRAMES_PER_SECOND = 250.0  # recorded frames per simulated second (the impact lasts ~20 ms)
+SLOW_MOTION = 0.1  # playback speed of the saved HTML (1 = real time)
+OVERLAY_PATH = "/hopleg_overlay"  # meshcat path of everything this module draws itself
+
+# Torque chart, in world metres on the x-z plane (right of the leg).
+CHART_X0, CHART_WIDTH = 0.45, 0.75
+CHART_Z0, CHART_HEIGHT = 0.05, 0.75
+CHART_Y = -0.2  # in front of the leg (the camera looks along +y)
+
+LINK_COLOR = (0.12, 0.47, 0.71)
+MOTOR_COLOR = (1.0, 0.50, 0.05)
+
+
+@dataclass
+class DropRecording:
+    """What `record_drop` returns: the drop's result and the Meshcat that holds its recording."""
+
+    result: Any  # drake_hopleg.drop.DropResult
+    meshcat: Any  # pydrake.geometry.Meshcat
+    frames: int  # recorded animation frames
+
+
+def parse_reflex(text: str) -> tuple[float, float, float]:
+    """Parses "t1,t2,theta_r" (s since release, s since release, rad > 0 = retraction)."""
+    parts = [p for p in text.replace(" ", "").split(",") if p]
+    if len(parts) != 3:
+        raise ConfigError(f"--reflex: expected three numbers t1,t2,theta_r, got {text!r}")
+    try:
+        t1, t2, theta_r = (float(p) for p in parts)
+    except ValueError as err:
+        raise ConfigError(f"--reflex: not a number in {text!r}") from err
+    return t1, t2, theta_r
+
+
+def load_reflex_file(path: str | Path) -> tuple[float, float, float]:
+    """Reads (t1, t2, theta_r) from a reflex YAML file.
+
+    Accepts the file of `drake_hopleg.learning.runner.write_best_reflex_yaml`
+    (``reflex: {t1: ..., t2: ..., theta_r: ...}``) or the three keys at the top level.
+    """
+    import yaml
+
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except OSError as err:
+        raise ConfigError(f"--reflex-file: cannot read {path}: {err.strerror}") from err
+    except yaml.YAMLError as err:
+        raise ConfigError(f"--reflex-file: {path} is not valid YAML: {err}") from err
+    if isinstance(data, dict) and isinstance(data.get("reflex"), dict):
+        data = data["reflex"]
+    if not isinstance(data, dict) or not {"t1", "t2", "theta_r"} <= set(data):
+        raise ConfigError(f"--reflex-file: {path} has no t1, t2, theta_r (at the top level or "
+                          "under 'reflex:')")
+    try:
+        return float(data["t1"]), float(data["t2"]), float(data["theta_r"])
+    except (TypeError, ValueError) as err:
+        raise ConfigError(f"--reflex-file: {path}: t1, t2, theta_r must be numbers") from err
+
+
+def playback_config(config: DropConfig, reflex: Sequence[float] | None = None) -> DropConfig:
+    """A copy of `config` that simulates the whole fall (no fast-forward), with `reflex` set."""
+    config = copy.deepcopy(config)
+    config.simulation.fast_forward_flight = False
+    if reflex is not None:
+        config.reflex.t1, config.reflex.t2, config.reflex.theta_r = (float(x) for x in reflex)
+    return validate(config)
+
+
+def _rgba(color: tuple[float, float, float], alpha: float = 1.0):
+    from pydrake.geometry import Rgba
+
+    return Rgba(*color, alpha)
+
+
+def _chart_scale(result) -> float:
+    """Metres of chart height per N m: the largest of the peaks and the limits fills 90 %."""
+    config, metrics = result.config, result.metrics
+    top = max(config.safety.link_torque_limit, motor_limit_at_link(config),
+              float(np.nan_to_num(metrics.peak_link_torque)),
+              float(np.nan_to_num(metrics.peak_motor_torque_reflected)), 1.0)
+    return 0.9 * CHART_HEIGHT / top
+
+
+def motor_limit_at_link(config: DropConfig) -> float:
+    """The motor's peak torque seen at the link, N tau_m,max [N m]."""
+    return config.transmission.gear_ratio * config.safety.motor_torque_limit
+
+
+def _draw_static(meshcat, result) -> None:
+    """Ground, chart axes, the limits and the torque traces (drawn once, not animated)."""
+    from pydrake.geometry import Box, Sphere
+    from pydrake.math import RigidTransform
+
+    config, series = result.config, result.series
+    horizon = config.scenario.horizon
+    scale = _chart_scale(result)
+    meshcat.Delete(OVERLAY_PATH)
+    # The ground is a half space, which Meshcat does not draw: a thin slab stands in for it.
+    meshcat.SetObject(f"{OVERLAY_PATH}/ground", Box(1.0, 0.4, 0.02), _rgba((0.55, 0.45, 0.35)))
+    meshcat.SetTransform(f"{OVERLAY_PATH}/ground", RigidTransform([0.05, 0.0, -0.01]))
+
+    def x_of(t):
+        return CHART_X0 + CHART_WIDTH * np.asarray(t) / horizon
+
+    def line(name, xs, zs, color, width=2.0, alpha=1.0):
+        vertices = np.vstack([xs, np.full_like(xs, CHART_Y), zs])
+        meshcat.SetLine(f"{OVERLAY_PATH}/chart/{name}", vertices, line_width=width,
+                        rgba=_rgba(color, alpha))
+
+    edge = np.array([CHART_X0, CHART_X0 + CHART_WIDTH])
+    line("time_axis", edge, np.full(2, CHART_Z0), (0.2, 0.2, 0.2))
+    line("torque_axis", np.full(2, CHART_X0), np.array([CHART_Z0, CHART_Z0 + CHART_HEIGHT]),
+         (0.2, 0.2, 0.2))
+    line("link_limit", edge, np.full(2, CHART_Z0 + scale * config.safety.link_torque_limit),
+         LINK_COLOR, width=1.0, alpha=0.6)
+    line("motor_limit", edge, np.full(2, CHART_Z0 + scale * motor_limit_at_link(config)),
+         MOTOR_COLOR, width=1.0, alpha=0.6)
+    impact = result.metrics.impact_time
+    if math.isfinite(impact):
+        line("impact", np.full(2, x_of(impact)), np.array([CHART_Z0, CHART_Z0 + CHART_HEIGHT]),
+             (0.5, 0.5, 0.5), width=1.0, alpha=0.5)
+    line("link_torque", x_of(series.time), CHART_Z0 + scale * np.abs(series.link_torque),
+         LINK_COLOR)
+    line("motor_torque", x_of(series.time),
+         CHART_Z0 + scale * np.abs(series.motor_torque_reflected), MOTOR_COLOR)
+    cursor = np.vstack([np.zeros(2), np.zeros(2), [CHART_Z0, CHART_Z0 + CHART_HEIGHT]])
+    meshcat.SetLine(f"{OVERLAY_PATH}/cursor/line", cursor, line_width=1.0,
+                    rgba=_rgba((0.1, 0.1, 0.1)))
+    meshcat.SetObject(f"{OVERLAY_PATH}/link_dot/sphere", Sphere(0.012), _rgba(LINK_COLOR))
+    meshcat.SetObject(f"{OVERLAY_PATH}/motor_dot/sphere", Sphere(0.012), _rgba(MOTOR_COLOR))
+
+
+def _animate_chart(meshcat, result, times: np.ndarray) -> None:
+    """Records the cursor and the two dots at `times` [s]."""
+    from pydrake.math import RigidTransform
+
+    config, series = result.config, result.series
+    scale = _chart_scale(result)
+    link = np.interp(times, series.time, np.abs(series.link_torque))
+    motor = np.interp(times, series.time, np.abs(series.motor_torque_reflected))
+    for t, tau, tau_m in zip(times, link, motor, strict=True):
+        x = CHART_X0 + CHART_WIDTH * t / config.scenario.horizon
+        meshcat.SetTransform(f"{OVERLAY_PATH}/cursor", RigidTransform([x, CHART_Y, 0.0]),
+                             float(t))
+        meshcat.SetTransform(f"{OVERLAY_PATH}/link_dot",
+                             RigidTransform([x, CHART_Y - 0.01, CHART_Z0 + scale * tau]), float(t))
+        meshcat.SetTransform(f"{OVERLAY_PATH}/motor_dot",
+                             RigidTransform([x, CHART_Y - 0.01, CHART_Z0 + scale * tau_m]),
+                             float(t))
+
+
+def _set_camera(meshcat, config: DropConfig) -> None:
+    """Orthographic x-z view that holds the leg at release and the chart (4:3)."""
+    from pydrake.math import RigidTransform
+
+    from drake_hopleg.model import initial_slider_height
+
+    z_top = initial_slider_height(config.leg, config.scenario.initial_knee_angle,
+                                  config.scenario.drop_height) + 0.12
+    z_top = max(z_top, CHART_Z0 + CHART_HEIGHT + 0.05)
+    z_bottom = -0.08
+    height = z_top - z_bottom
+    x_left = -0.25
+    x_right = max(CHART_X0 + CHART_WIDTH + 0.05, x_left + height * 4.0 / 3.0)
+    meshcat.Set2dRenderMode(X_WC=RigidTransform([0.0, -2.0, 0.0]), xmin=x_left, xmax=x_right,
+                            ymin=z_bottom, ymax=z_top)
+
+
+def record_drop(config: DropConfig, reflex: Sequence[float] | None = None, *, meshcat=None,
+                frames_per_second: float = FRAMES_PER_SECOND) -> DropRecording:
+    """Simulates one drop of `config` (the whole fall) and records it on `meshcat`.
+
+    Args:
+        config: the trial; fast-forward of the flight is switched off on a copy.
+        reflex: None (config.reflex) or (t1 [s], t2 [s], theta_r [rad]).
+        meshcat: the Meshcat to record on; a new one on an ephemeral port when None.
+        frames_per_second: recorded frames per simulated second.
+
+    Returns:
+        the drop's result (identical to `simulate_drop` of the same config) and the Meshcat,
+        whose recording is published (`PublishRecording`).
+    """
+    from pydrake.geometry import Meshcat
+
+    from drake_hopleg.drop import DropSimulator
+
+    if not frames_per_second > 0.0:
+        raise ValueError(f"frames_per_second must be > 0, got {frames_per_second}")
+    config = playback_config(config, reflex)
+    if meshcat is None:
+        meshcat = Meshcat(port=0)
+    sim = DropSimulator(config, meshcat=meshcat)
+    # First pass: the result (its traces are drawn as the static chart).
+    result = sim.run(config)
+    _set_camera(meshcat, config)
+    _draw_static(meshcat, result)
+    # Second pass, recorded: the same trial, published at every frame.
+    horizon = config.scenario.horizon
+    frame_times = np.arange(0.0, horizon + 0.5 / frames_per_second, 1.0 / frames_per_second)
+    frame_times = frame_times[frame_times <= horizon + 1e-12]
+    meshcat.StartRecording(frames_per_second=frames_per_second,
+                           set_visualizations_while_recording=False)
+    sim.set_trial(config, start_time=0.0)
+    simulator, diagram = sim.simulator, sim.diagram
+    context = simulator.get_mutable_context()
+    simulator.Initialize()
+    try:
+        for t in frame_times:
+            if t > context.get_time():
+                simulator.AdvanceTo(float(t))
+            diagram.ForcedPublish(context)
+    except RuntimeError:  # a failed drop still shows what happened until the failure
+        pass
+    _animate_chart(meshcat, result, frame_times)
+    meshcat.StopRecording()
+    recording = meshcat.get_mutable_recording()
+    recording.set_loop_mode(recording.LoopMode.kLoopRepeat)
+    recording.set_repetitions(1000)
+    recording.set_clamp_when_finished(True)
+    meshcat.PublishRecording()
+    return DropRecording(result=result, meshcat=meshcat, frames=int(frame_times.size))
+
+
+def describe(result, *, label: str = "") -> list[str]:
+    """Caption lines: the case and its peaks (times in ms after impact)."""
+    config, m = result.config, result.metrics
+    reflex = config.reflex
+    lines = [label or "drop"]
+    lines.append(f"drop height {config.scenario.drop_height:g} m, K_h "
+                 f"{config.transmission.stiffness:g} N m/rad, K_p "
+                 f"{config.controller.position_stiffness:g} N m/rad")
+    if reflex.theta_r != 0.0 and reflex.t2 > reflex.t1:
+        lines.append(f"reflex t1 = {reflex.t1 * 1e3:.0f} ms, t2 = {reflex.t2 * 1e3:.0f} ms, "
+                     f"theta_r = {reflex.theta_r:.3f} rad")
+    else:
+        lines.append("no reflex")
+    lines.append(f"impact at {m.impact_time * 1e3:.1f} ms after release")
+    link_limit, motor_limit = config.safety.link_torque_limit, motor_limit_at_link(config)
+    lines.append(f"peak |link torque| {m.peak_link_torque:.1f} N m at "
+                 f"{m.peak_link_torque_time_after_impact * 1e3:+.1f} ms after impact "
+                 f"(limit {link_limit:g} N m, {'OVER' if m.peak_link_torque > link_limit else 'ok'})")
+    lines.append(f"peak |motor torque| N K_t i {m.peak_motor_torque_reflected:.1f} N m at the link "
+                 f"(limit {motor_limit:g} N m, "
+                 f"{'OVER' if m.peak_motor_torque_reflected > motor_limit else 'ok'})")
+    if m.failed:
+        lines.append(f"FAILED: {m.reason}")
+    return lines
+
+
+def _caption_html(lines: Sequence[str], slow_motion: float) -> str:
+    """A caption box and a script that sets the playback speed once the animation is loaded."""
+    items = "<br>".join(html.escape(line) for line in lines[1:])
+    link = "#%02x%02x%02x" % tuple(int(255 * c) for c in LINK_COLOR)
+    motor = "#%02x%02x%02x" % tuple(int(255 * c) for c in MOTOR_COLOR)
+    return f"""
+<div id="hopleg-caption" style="position:fixed;left:8px;top:8px;z-index:10;max-width:46%;
+  font:12px/1.35 sans-serif;background:rgba(255,255,255,0.85);padding:6px 8px;border-radius:4px">
+<b>{html.escape(lines[0])}</b><br>{items}<br>
+chart (right): <span style="color:{link}">&#9632; |link torque|</span>,
+<span style="color:{motor}">&#9632; |motor torque| at the link</span>; thin lines: limits;
+grey line: impact; red arrow: contact force. Played at {slow_motion:g}x
+(Open Controls &gt; Animations &gt; timeScale).
+</div>
+<script>
+(function () {{
+  var tries = 0;
+  var timer = setInterval(function () {{
+    tries += 1;
+    if (typeof viewer !== "undefined" && viewer.animator && viewer.animator.actions.length) {{
+      viewer.animator.mixer.timeScale = {slow_motion!r};
+      clearInterval(timer);
+    }} else if (tries > 200) {{
+      clearInterval(timer);
+    }}
+  }}, 50);
+}})();
+</script>
+"""
+
+
+def static_html(meshcat, *, caption: Sequence[str] = (), slow_motion: float = SLOW_MOTION) -> str:
+    """`meshcat.StaticHtml()` with a caption and the slow-motion playback speed added."""
+    page = meshcat.StaticHtml()
+    extra = _caption_html(list(caption) or ["drop"], slow_motion)
+    index = page.rfind("</body>")
+    if index < 0:
+        return page + extra
+    return page[:index] + extra + page[index:]
+
+
+def record_drop_html(config: DropConfig, reflex: Sequence[float] | None = None, *,
+                     path: str | Path, label: str = "",
+                     frames_per_second: float = FRAMES_PER_SECOND,
+                     slow_motion: float = SLOW_MOTION) -> Path:
+    """Records one drop and writes it as a self-contained HTML playback (atomically).
+
+    Args:
+        config: the trial (the whole fall is simulated).
+        reflex: None (config.reflex) or (t1 [s], t2 [s], theta_r [rad]).
+        path: the HTML file to write.
+        label: the caption's title (e.g. "compliant, no reflex").
+        frames_per_second: recorded frames per simulated second.
+        slow_motion: playback speed of the page (1 = real time).
+
+    Returns:
+        `path`.
+    """
+    recording = record_drop(config, reflex, frames_per_second=frames_per_second)
+    path = Path(path)
+    atomic_write_text(path, static_html(recording.meshcat,
+                                        caption=describe(recording.result, label=label),
+                                        slow_motion=slow_motion))
+    return path
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="hopleg view", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--case", choices=CASES, default="compliant",
+                        help="the paper's case (default compliant)")
+    parser.add_argument("--config", type=Path, help="YAML config over the case's defaults")
+    parser.add_argument("--height", type=float, help="drop height (foot clearance), m")
+    group = parser.add_mutually_exclusive_group()
+    group.add_argument("--reflex", help="reflex t1,t2,theta_r (s, s, rad; > 0 = retraction)")
+    group.add_argument("--reflex-file", type=Path,
+                       help="reflex YAML (e.g. best_reflex.yaml of `hopleg learn`)")
+    parser.add_argument("--html", type=Path, help="also write a self-contained HTML playback")
+    parser.add_argument("--no-serve", action="store_true",
+                        help="do not keep the Meshcat server running (needs --html)")
+    parser.add_argument("--fps", type=float, default=FRAMES_PER_SECOND,
+                        help=f"recorded frames per simulated second (default {FRAMES_PER_SECOND:g})")
+    args = parser.parse_args(argv)
+    if args.no_serve and args.html is None:
+        parser.error("--no-serve: nothing to show without --html FILE")
+    if not args.fps > 0.0:
+        parser.error(f"--fps: must be > 0, got {args.fps}")
+    try:
+        config = make_case(args.case)
+        if args.config is not None:
+            config = load_config(args.config, base=config)
+        if args.height is not None:
+            config.scenario.drop_height = args.height
+        reflex = None
+        if args.reflex is not None:
+            reflex = parse_reflex(args.reflex)
+        elif args.reflex_file is not None:
+            reflex = load_reflex_file(args.reflex_file)
+        config = playback_config(config, reflex)
+    except ConfigError as err:
+        parser.error(str(err))
+
+    from pydrake.geometry import Meshcat
+
+    meshcat = Meshcat()  # the first free port from 7000
+    recording = record_drop(config, meshcat=meshcat, frames_per_second=args.fps)
+    label = f"{args.case}" + (", with reflex" if config.reflex.theta_r != 0.0 else ", no reflex")
+    caption = describe(recording.result, label=label)
+    print("\n".join(caption))
+    print(f"recorded {recording.frames} frames; Meshcat at {meshcat.web_url()} "
+          "(press the play button under Animations)")
+    if args.html is not None:
+        atomic_write_text(args.html, static_html(meshcat, caption=caption))
+        print(f"wrote {args.html}")
+    if args.no_serve:
+        return 0
+    print("serving; press Ctrl+C to quit")
+    try:
+        while True:
+            time.sleep(1.0)
+    except KeyboardInterrupt:
+        print()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

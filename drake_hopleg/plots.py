@@ -1,0 +1,52 @@
+"""Figures of one drop, in the style of the paper's Figs. 8 and 9 (headless matplotlib)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from drake_hopleg.config import DropConfig
+
+
+def _normalized(x: np.ndarray) -> np.ndarray:
+    peak = np.max(np.abs(x)) if x.size else 0.0
+    return x / peak if peak > 0 else x
+
+
+def plot_drop(series, metrics, config: DropConfig, *, title: str):
+    """A 3-panel figure: (a) normalized reflex, motor and link velocities; (b) motor (N K_t i)
+    and link torques with the dashed safe region; (c) the ground reaction force.
+
+    Returns a matplotlib Figure (not attached to pyplot).
+    """
+    from matplotlib.figure import Figure
+
+    t = series.time * 1e3
+    fig = Figure(figsize=(7.5, 8.0), constrained_layout=True)
+    ax_a, ax_b, ax_c = fig.subplots(3, 1, sharex=True)
+    ax_a.plot(t, _normalized(series.reflex), "k-", label="reflex (knee ref. - 90 deg)")
+    ax_a.plot(t, _normalized(series.motor_velocity), color="tab:green", label="motor velocity")
+    ax_a.plot(t, _normalized(series.knee_velocity), color="tab:blue", label="link velocity")
+    ax_a.set_ylabel("normalized [-]")
+    ax_a.set_title("(a) reflex and velocities")
+    ax_b.plot(t, series.link_torque, color="tab:blue", label="link torque")
+    ax_b.plot(t, series.motor_torque_reflected, color="tab:green", label="motor torque N Kt i")
+    link, motor = config.safety.link_torque_limit, (config.safety.motor_torque_limit
+                                                    * config.transmission.gear_ratio)
+    for level, color in ((link, "tab:blue"), (motor, "tab:green")):
+        for sign in (1, -1):
+            ax_b.axhline(sign * level, color=color, ls="--", lw=0.8)
+    ax_b.set_ylabel("torque [N m]")
+    ax_b.set_title("(b) torques; dashed: safe region")
+    ax_c.plot(t, series.grf_normal, color="tab:red", label="normal")
+    ax_c.plot(t, series.grf_tangential, color="tab:orange", label="tangential")
+    ax_c.set_ylabel("GRF [N]")
+    ax_c.set_xlabel("time since release [ms]")
+    ax_c.set_title("(c) ground reaction force")
+    if np.isfinite(metrics.impact_time):
+        for ax in (ax_a, ax_b, ax_c):
+            ax.axvline(metrics.impact_time * 1e3, color="0.5", ls=":", lw=1.0)
+    for ax in (ax_a, ax_b, ax_c):
+        ax.legend(loc="upper left", fontsize=7)
+        ax.grid(alpha=0.3)
+    fig.suptitle(title)
+    return fig

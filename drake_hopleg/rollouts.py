@@ -1,0 +1,193 @@
+"""Drop rollouts for the learning loop: one picklable objective, evaluated on worker processes.
+
+`DropObjective` joins the Drake-free learner (`drake_hopleg.learning`) to the drop simulator:
+
+    objective = DropObjective.for_case("rigid")           # or DropObjective.from_config(config)
+    record = objective({"t1": 0.18, "duration": 0.05, "theta_r": 0.3})
+    # {"reward": 0.83, "failed": False, "reason": "", "tau_max": 190.6, "impact_time": 0.2057,
+    #  "peak_grf": ..., "peak_motor_torque_reflected": ..., "t2": 0.23}
+    # ("t1", "t2", "theta_r" of the simulated reflex are added unless `params` has them already)
+
+Only the objective (strings) and the parameter/record dicts cross process boundaries; every
+worker parses the configuration once and builds its drop diagram once (`simulate_drop`'s
+per-process cache), then reuses it for every trial.  `make_rollout_executor` makes a local
+process pool whose workers are warm from the start: with the `fork` start method the diagram is
+built in the parent first and inherited (pydrake survives fork, see drake-notes.md), and the
+pool's initializer builds it in any worker that did not inherit it.
+
+A drop that fails (diverged, leg collapsed, foot through the ground, no touchdown, or parameters
+the configuration rejects) returns reward 0 and failed True with its reason; the learning runner
+records it as a failed trial.  Unexpected exceptions propagate, so that the runner retries the
+trial and records the error if it persists.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import multiprocessing
+import os
+from collections.abc import Mapping
+from concurrent.futures import Executor, ProcessPoolExecutor
+from dataclasses import dataclass
+from typing import Any
+
+from drake_hopleg.config import (
+    ConfigError,
+    DropConfig,
+    config_from_yaml_text,
+    config_to_yaml,
+    make_case,
+)
+
+__all__ = [
+    "DropObjective",
+    "make_rollout_executor",
+    "prewarm",
+]
+
+# Per-process cache: YAML text -> parsed, validated DropConfig.
+_CONFIGS: dict[str, DropConfig] = {}
+
+
+def _reflex_from_params(params: Mapping[str, float]) -> tuple[float, float, float]:
+    """(t1, t2, theta_r) from a point of `reflex_policy_space` (or a dict with t2)."""
+    from drake_hopleg.learning.policy import to_reflex_tuple
+
+    return to_reflex_tuple(params)
+
+
+@dataclass(frozen=True)
+class DropObjective:
+    """The learning objective: one drop with the reflex of the given parameters.
+
+    The reward is the paper's r = exp(-c tau*) (tau* = peak |link torque| [N m], c =
+    config.reward.scale); failed drops get r = 0.
+
+    Args:
+        case: a label for the configuration (the named case it was derived from, e.g. "rigid");
+            used in `repr` (and hence in learning checkpoints) and in files.
+        config_yaml: the whole `DropConfig` as YAML text (`config_to_yaml`).  Strings pickle
+            cheaply and compare exactly, so resume checks notice a changed configuration.
+    """
+
+    case: str
+    config_yaml: str
+
+    @classmethod
+    def for_case(cls, case: str) -> DropObjective:
+        """The objective of a named case ("compliant" or "rigid", `config.make_case`)."""
+        return cls.from_config(make_case(case), case=case)
+
+    @classmethod
+    def from_config(cls, config: DropConfig, *, case: str = "custom") -> DropObjective:
+        """The objective of an explicit configuration (its reflex part is replaced per trial)."""
+        return cls(case=case, config_yaml=config_to_yaml(config))
+
+    @property
+    def config_digest(self) -> str:
+        """The first 16 hex digits of the SHA-256 of the configuration YAML."""
+        return hashlib.sha256(self.config_yaml.encode("utf-8")).hexdigest()[:16]
+
+    def __repr__(self) -> str:
+        return f"DropObjective(case={self.case!r}, config_sha256={self.config_digest})"
+
+    def config(self) -> DropConfig:
+        """The parsed configuration (cached per process; do not modify it)."""
+        config = _CONFIGS.get(self.config_yaml)
+        if config is None:
+            config = config_from_yaml_text(self.config_yaml)
+            _CONFIGS[self.config_yaml] = config
+        return config
+
+    def warm(self) -> None:
+        """Parses the configuration and builds this process's drop diagram (no simulation)."""
+        from drake_hopleg.drop import get_simulator
+
+        get_simulator(self.config())
+
+    def __call__(self, params: Mapping[str, float]) -> dict[str, Any]:
+        """Simulates one drop with the reflex `params` ({t1, duration, theta_r} or {t1, t2,
+        theta_r}; s since release, rad) and returns the trial record (see the module doc)."""
+        from drake_hopleg.drop import simulate_drop
+
+        t1, t2, theta_r = _reflex_from_params(params)
+        # The reflex as simulated; keys the caller already passed in `params` are left out so
+        # that a trials table never holds the same column twice.
+        record: dict[str, Any] = {
+            key: value
+            for key, value in (("t1", t1), ("t2", t2), ("theta_r", theta_r))
+            if key not in params
+        }
+        try:
+            metrics = simulate_drop(self.config(), (t1, t2, theta_r)).metrics
+        except ConfigError as error:
+            record.update(reward=0.0, failed=True, reason=f"rejected reflex: {error}",
+                          tau_max=math.nan, impact_time=math.nan, peak_grf=math.nan,
+                          peak_motor_torque_reflected=math.nan)
+            return record
+        failed = bool(metrics.failed) or not math.isfinite(metrics.reward)
+        reason = metrics.reason or ("" if not failed else "non-finite reward")
+        record.update(
+            reward=0.0 if failed else float(metrics.reward),
+            failed=failed,
+            reason=reason,
+            tau_max=float(metrics.peak_link_torque),
+            impact_time=float(metrics.impact_time),
+            peak_grf=float(metrics.peak_grf),
+            peak_motor_torque_reflected=float(metrics.peak_motor_torque_reflected),
+        )
+        return record
+
+
+def prewarm(objective: DropObjective) -> None:
+    """Builds the drop diagram of `objective` in this process (a pool initializer)."""
+    objective.warm()
+
+
+def make_rollout_executor(
+    objective: DropObjective,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    *,
+    connect_timeout_s: float = 5.0,
+) -> Executor | None:
+    """The executor for `run_learning` over drops, with warm workers.
+
+    Args:
+        objective: the objective the workers will evaluate (used to pre-build their diagram).
+        workers: local worker processes (None: os.cpu_count()); 1 without a scheduler means
+            serial, in-process evaluation (returns None).
+        scheduler: None for a local process pool, or anything `learning.make_executor` accepts
+            ("local" for a Dask LocalCluster, "tcp://host:port" for a running Dask scheduler).
+        connect_timeout_s: how long to try reaching a remote scheduler [s].
+
+    Returns:
+        None (serial), a `ProcessPoolExecutor` or a Dask executor; shut it down when done.
+
+    Raises:
+        ValueError: workers < 1, or workers combined with a remote scheduler.
+        ConnectionError: the scheduler cannot be reached.
+    """
+    from drake_hopleg.learning.runner import make_executor
+
+    if scheduler is not None:
+        executor = make_executor(workers, scheduler, connect_timeout_s=connect_timeout_s)
+        client = getattr(executor, "client", None)
+        if client is not None:  # warm every Dask worker once (best effort)
+            try:
+                client.run(prewarm, objective)
+            except Exception:  # noqa: BLE001 - lazy building still works
+                pass
+        return executor
+    if workers is None:
+        workers = os.cpu_count() or 1
+    if isinstance(workers, bool) or int(workers) != workers or workers < 1:
+        raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+    if workers == 1:
+        return None
+    context = multiprocessing.get_context("fork")
+    objective.warm()  # inherited by the forked workers: they start with a built diagram
+    return ProcessPoolExecutor(
+        int(workers), mp_context=context, initializer=prewarm, initargs=(objective,)
+    )
