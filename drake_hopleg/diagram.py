@@ -7,7 +7,8 @@
     SeriesElasticTransmission --deflection_torque--> controller; --motor_state-->
     motor_speed_selector --motor_speed--> motor (back-EMF) and controller (current limit)
     MultibodyPlant --contact_results--> GroundReactionSensor
-    everything that a drop reports --> one VectorLogSink ("drop_logger") at the log period.
+    everything that a drop reports --> "drop_recorder" (a sub-diagram with one named input per
+    channel, multiplexed into one VectorLogSink "drop_logger") at the log period.
 """
 
 from __future__ import annotations
@@ -24,7 +25,14 @@ from pydrake.systems.primitives import MatrixGain, Multiplexer, VectorLogSink
 from drake_hopleg.config import DropConfig, GroundConfig, LegConfig
 from drake_hopleg.contact import GroundReactionSensor, register_ground
 from drake_hopleg.controller import ControllerState, ImpedanceController
-from drake_hopleg.model import MODEL_NAME, URDF_URL, configure_parser, leg_urdf
+from drake_hopleg.model import (
+    MODEL_NAME,
+    URDF_URL,
+    configure_parser,
+    initial_hip_angle,
+    initial_slider_height,
+    leg_urdf,
+)
 from drake_hopleg.motor import DcMotor
 from drake_hopleg.reflex import ReflexGenerator
 from drake_hopleg.transmission import SeriesElasticTransmission
@@ -70,6 +78,21 @@ class DropDiagramHandles:
     meshcat_visualizer: object | None = None
 
 
+def _make_recorder(log_period: float):
+    """A sub-diagram "drop_recorder": one named input per LOG_CHANNELS entry, multiplexed into
+    one VectorLogSink sampled every `log_period` [s].  Returns (diagram, logger)."""
+    builder = DiagramBuilder()
+    mux = builder.AddNamedSystem("mux", Multiplexer([size for _, size in LOG_CHANNELS]))
+    for index, (name, _) in enumerate(LOG_CHANNELS):
+        builder.ExportInput(mux.get_input_port(index), name)
+    logger = builder.AddNamedSystem(
+        "drop_logger", VectorLogSink(mux.get_output_port().size(), log_period))
+    builder.Connect(mux.get_output_port(), logger.get_input_port())
+    recorder = builder.Build()
+    recorder.set_name("drop_recorder")
+    return recorder, logger
+
+
 def structural_key(config: DropConfig) -> tuple:
     """What a built diagram depends on; configs with the same key share one diagram.
 
@@ -78,7 +101,7 @@ def structural_key(config: DropConfig) -> tuple:
     """
     return (dataclasses.astuple(config.leg), dataclasses.astuple(config.ground),
             config.simulation.time_step, config.simulation.log_period, config.controller.period,
-            config.controller.max_delay, config.scenario.gravity)
+            config.controller.max_delay, config.reflex.trigger, config.scenario.gravity)
 
 
 def _add_leg(parser: Parser, leg: LegConfig, ground: GroundConfig):
@@ -123,6 +146,13 @@ def make_drop_diagram(config: DropConfig, *, meshcat=None, export_applied_force:
     scene_graph.set_name("scene_graph")
 
     slider, hip, knee = (plant.GetJointByName(n) for n in ("slider", "hip", "knee"))
+    # The scene's default posture (what a default Context shows): knee at its initial angle,
+    # foot under the hip, foot at the configured clearance above the ground.
+    scenario = config.scenario
+    knee.set_default_angle(scenario.initial_knee_angle)
+    hip.set_default_angle(initial_hip_angle(config.leg, scenario.initial_knee_angle))
+    slider.set_default_translation(initial_slider_height(
+        config.leg, scenario.initial_knee_angle, scenario.drop_height))
     nq = plant.num_positions()
     selector = np.zeros((2, plant.num_multibody_states()))
     selector[0, knee.position_start()] = 1.0
@@ -160,7 +190,8 @@ def make_drop_diagram(config: DropConfig, *, meshcat=None, export_applied_force:
     connect(transmission.GetOutputPort("deflection_torque"),
             reflex.GetInputPort("measured_torque"))
 
-    mux = builder.AddNamedSystem("drop_log_mux", Multiplexer([size for _, size in LOG_CHANNELS]))
+    recorder, logger = _make_recorder(sim.log_period)
+    builder.AddNamedSystem("drop_recorder", recorder)
     sources = dict(
         plant_state=plant.get_state_output_port(),
         current=motor.GetOutputPort("current"),
@@ -172,11 +203,8 @@ def make_drop_diagram(config: DropConfig, *, meshcat=None, export_applied_force:
         detection_time=reflex.GetOutputPort("detection_time"),
         ground_reaction_force=ground_sensor.GetOutputPort("ground_reaction_force"),
     )
-    for index, (name, _) in enumerate(LOG_CHANNELS):
-        connect(sources[name], mux.get_input_port(index))
-    logger = builder.AddNamedSystem(
-        "drop_logger", VectorLogSink(mux.get_output_port().size(), sim.log_period))
-    connect(mux.get_output_port(), logger.get_input_port())
+    for name, _ in LOG_CHANNELS:
+        connect(sources[name], recorder.GetInputPort(name))
 
     visualizer = None
     if meshcat is not None:

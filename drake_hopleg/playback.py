@@ -40,7 +40,7 @@ OVERLAY_PATH = "/hopleg_overlay"  # meshcat path of everything this module draws
 
 # Torque chart, in world metres on the x-z plane (right of the leg).
 CHART_X0, CHART_WIDTH = 0.45, 0.75
-CHART_Z0, CHART_HEIGHT = 0.05, 0.75
+CHART_Z0, CHART_HEIGHT = 0.05, 0.55
 CHART_Y = -0.2  # in front of the leg (the camera looks along +y)
 
 LINK_COLOR = (0.12, 0.47, 0.71)
@@ -133,8 +133,8 @@ def _draw_static(meshcat, result) -> None:
     scale = _chart_scale(result)
     meshcat.Delete(OVERLAY_PATH)
     # The ground is a half space, which Meshcat does not draw: a thin slab stands in for it.
-    meshcat.SetObject(f"{OVERLAY_PATH}/ground", Box(1.0, 0.4, 0.02), _rgba((0.55, 0.45, 0.35)))
-    meshcat.SetTransform(f"{OVERLAY_PATH}/ground", RigidTransform([0.05, 0.0, -0.01]))
+    meshcat.SetObject(f"{OVERLAY_PATH}/ground", Box(6.0, 0.4, 0.02), _rgba((0.55, 0.45, 0.35)))
+    meshcat.SetTransform(f"{OVERLAY_PATH}/ground", RigidTransform([0.0, 0.0, -0.01]))
 
     def x_of(t):
         return CHART_X0 + CHART_WIDTH * np.asarray(t) / horizon
@@ -186,19 +186,26 @@ def _animate_chart(meshcat, result, times: np.ndarray) -> None:
                              float(t))
 
 
-def _set_camera(meshcat, config: DropConfig) -> None:
-    """Orthographic x-z view that holds the leg at release and the chart (4:3)."""
+def _set_camera(meshcat, config: DropConfig, *, aspect: float = 4.0 / 3.0) -> None:
+    """Orthographic x-z view of the leg at release, the chart and room for the caption.
+
+    Args:
+        aspect: width / height of the view; the smaller extent is widened to it.
+    """
     from pydrake.math import RigidTransform
 
     from drake_hopleg.model import initial_slider_height
 
-    z_top = initial_slider_height(config.leg, config.scenario.initial_knee_angle,
-                                  config.scenario.drop_height) + 0.12
-    z_top = max(z_top, CHART_Z0 + CHART_HEIGHT + 0.05)
-    z_bottom = -0.08
-    height = z_top - z_bottom
-    x_left = -0.25
-    x_right = max(CHART_X0 + CHART_WIDTH + 0.05, x_left + height * 4.0 / 3.0)
+    hip = initial_slider_height(config.leg, config.scenario.initial_knee_angle,
+                                config.scenario.drop_height)
+    x_left, x_right = -0.35, CHART_X0 + CHART_WIDTH + 0.1
+    z_bottom, z_top = -0.08, max(hip + 0.12, CHART_Z0 + CHART_HEIGHT + 0.45)
+    width, height = x_right - x_left, z_top - z_bottom
+    if width < aspect * height:
+        pad = 0.5 * (aspect * height - width)
+        x_left, x_right = x_left - pad, x_right + pad
+    else:
+        z_top = z_bottom + width / aspect
     meshcat.Set2dRenderMode(X_WC=RigidTransform([0.0, -2.0, 0.0]), xmin=x_left, xmax=x_right,
                             ymin=z_bottom, ymax=z_top)
 
@@ -290,12 +297,12 @@ def _caption_html(lines: Sequence[str], slow_motion: float) -> str:
     link = "#%02x%02x%02x" % tuple(int(255 * c) for c in LINK_COLOR)
     motor = "#%02x%02x%02x" % tuple(int(255 * c) for c in MOTOR_COLOR)
     return f"""
-<div id="hopleg-caption" style="position:fixed;left:8px;top:8px;z-index:10;max-width:46%;
+<div id="hopleg-caption" style="position:fixed;right:8px;top:28px;z-index:10;max-width:46%;
   font:12px/1.35 sans-serif;background:rgba(255,255,255,0.85);padding:6px 8px;border-radius:4px">
 <b>{html.escape(lines[0])}</b><br>{items}<br>
-chart (right): <span style="color:{link}">&#9632; |link torque|</span>,
+chart: <span style="color:{link}">&#9632; |link torque|</span>,
 <span style="color:{motor}">&#9632; |motor torque| at the link</span>; thin lines: limits;
-grey line: impact; red arrow: contact force. Played at {slow_motion:g}x
+grey line: impact; arrow at the foot: contact force. Played at {slow_motion:g}x
 (Open Controls &gt; Animations &gt; timeScale).
 </div>
 <script>

@@ -55,7 +55,8 @@ class ReflexGenerator(LeafSystem):
     With trigger "contact" or "torque" t0 is the time the impact is detected: at the first
     control sample at which the foot contact sensor reads F_z > contact_force_threshold, or
     the knee torque sensor reads |tau_s| > torque_threshold (tau_s is zero in flight), plus
-    detection_latency.  The detector runs at the control period, so the controller, which
+    detection_latency.  The trigger is structural (the detector and its inputs are only used
+    when it is not "time"); it is also stored in the parameters for checking.  The detector runs at the control period, so the controller, which
     samples at the same instants, sees the reflex start one period after the crossing at the
     earliest.  theta_r > 0 asks for more knee flexion (a retraction).
 
@@ -75,7 +76,8 @@ class ReflexGenerator(LeafSystem):
         measured_torque: tau_s, the knee torque sensor [N m].
         knee_reference_offset: y(t), the smoothed reflex [rad].
         pulse: the ideal pulse [rad].
-        detection_time: t0 [s]; -1 while no impact has been detected (always 0 for "time").
+        detection_time: t0 [s] (the state); -1 while no impact has been detected (always 0
+            for "time").
 
     Numeric parameters (`ReflexParams`): t1 [s], t2 [s], theta_r [rad], filter_time_constant
     T [s], trigger (index in TRIGGERS), detection_latency [s], contact_force_threshold [N],
@@ -88,12 +90,15 @@ class ReflexGenerator(LeafSystem):
 
     def __init__(self, reflex: ReflexConfig, *, period: float):
         super().__init__()
+        self._trigger = reflex.trigger
         self._params_index = self.DeclareNumericParameter(
             BasicVector(reflex_params_vector(reflex)))
-        self._detection = self.DeclareDiscreteState([_NOT_DETECTED])
+        timed = reflex.trigger == "time"
+        self._detection = self.DeclareDiscreteState([0.0 if timed else _NOT_DETECTED])
         self._grf = self.DeclareVectorInputPort("ground_reaction_force", 2)
         self._measured_torque = self.DeclareVectorInputPort("measured_torque", 1)
-        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._detect)
+        if not timed:  # the detector exists only for a detected trigger (structure)
+            self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._detect)
         tickets = {self.time_ticket(), self.numeric_parameter_ticket(
             NumericParameterIndex(self._params_index)),
             self.discrete_state_ticket(self._detection)}
@@ -101,25 +106,25 @@ class ReflexGenerator(LeafSystem):
                                      prerequisites_of_calc=tickets)
         self.DeclareVectorOutputPort("pulse", 1, self._calc_pulse,
                                      prerequisites_of_calc=tickets)
-        self.DeclareVectorOutputPort("detection_time", 1, self._calc_detection_time,
-                                     prerequisites_of_calc=tickets)
+        self.DeclareStateOutputPort("detection_time", self._detection)
+
+    @property
+    def trigger(self) -> str:
+        """The trigger this generator was built for (structural)."""
+        return self._trigger
 
     def params_index(self) -> int:
         """The index of the `ReflexParams` numeric parameter."""
         return self._params_index
 
-    def _origin(self, context, trigger: float) -> float:
+    def _origin(self, context) -> float | None:
         """t0, or None when the triggering impact has not been detected yet."""
-        if trigger == 0.0:
-            return 0.0
         detected = context.get_discrete_state(self._detection).GetAtIndex(0)
         return None if detected == _NOT_DETECTED else detected
 
     def _detect(self, context, discrete_state):
         (_, _, _, _, trigger, latency, force_threshold,
          torque_threshold) = context.get_numeric_parameter(self._params_index).value()
-        if trigger == 0.0:
-            return
         if context.get_discrete_state(self._detection).GetAtIndex(0) != _NOT_DETECTED:
             return
         if trigger == 1.0:
@@ -131,24 +136,17 @@ class ReflexGenerator(LeafSystem):
                 0, context.get_time() + latency)
 
     def _calc_offset(self, context, output):
-        t1, t2, theta_r, T, trigger = context.get_numeric_parameter(
-            self._params_index).value()[:5]
-        t0 = self._origin(context, trigger)
+        t1, t2, theta_r, T = context.get_numeric_parameter(self._params_index).value()[:4]
+        t0 = self._origin(context)
         t = context.get_time()
         output.SetAtIndex(0, 0.0 if t0 is None else
                           _filtered_pulse_scalar(t - t0, t1, t2, theta_r, T))
 
     def _calc_pulse(self, context, output):
-        t1, t2, theta_r, _, trigger = context.get_numeric_parameter(
-            self._params_index).value()[:5]
-        t0 = self._origin(context, trigger)
+        t1, t2, theta_r = context.get_numeric_parameter(self._params_index).value()[:3]
+        t0 = self._origin(context)
         t = context.get_time()
         output.SetAtIndex(0, theta_r if t0 is not None and t1 <= t - t0 < t2 else 0.0)
-
-    def _calc_detection_time(self, context, output):
-        trigger = context.get_numeric_parameter(self._params_index).GetAtIndex(4)
-        t0 = self._origin(context, trigger)
-        output.SetAtIndex(0, _NOT_DETECTED if t0 is None else t0)
 
 
 def _filtered_pulse_scalar(t: float, t1: float, t2: float, theta_r: float, T: float) -> float:

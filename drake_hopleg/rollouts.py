@@ -28,7 +28,7 @@ import math
 import multiprocessing
 import os
 from collections.abc import Mapping
-from concurrent.futures import Executor, ProcessPoolExecutor
+from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from typing import Any
 
@@ -42,8 +42,10 @@ from drake_hopleg.config import (
 
 __all__ = [
     "DropObjective",
+    "LearningJob",
     "make_rollout_executor",
     "prewarm",
+    "run_learning_jobs",
 ]
 
 # Per-process cache: YAML text -> parsed, validated DropConfig.
@@ -191,3 +193,90 @@ def make_rollout_executor(
     return ProcessPoolExecutor(
         int(workers), mp_context=context, initializer=prewarm, initargs=(objective,)
     )
+
+
+@dataclass(frozen=True)
+class LearningJob:
+    """One whole learning run, to be executed on one worker process (see `run_learning_jobs`).
+
+    Sequential optimizers (RLPF with batch 1, PoWER) cannot spread one run over several cores;
+    independent runs (seeds, optimizers, cases) can.  A job runs its trials serially in the
+    worker, so its records are those of `hopleg learn` with the same settings and --batch.
+
+    Args:
+        objective: the drop objective.
+        optimizer: "rlpf", "random", "power" or "cmaes".
+        seed: the optimizer's seed.
+        trials: number of trials.
+        batch: trials per ask/tell round (the batch variant; evaluated serially here).
+        optimizer_settings: extra keyword settings of the optimizer (e.g. weighting for RLPF;
+            RLPF's budget defaults to `trials`).
+        space_bounds: (t1_bounds, duration_bounds, theta_bounds) of `reflex_policy_space`
+            (None: its defaults).
+        label: free text for tables and plots.
+    """
+
+    objective: DropObjective
+    optimizer: str
+    seed: int
+    trials: int
+    batch: int = 1
+    optimizer_settings: tuple[tuple[str, Any], ...] = ()
+    space_bounds: tuple[tuple[float, float], ...] | None = None
+    label: str = ""
+
+    def run(self) -> list[dict[str, Any]]:
+        """Runs the job in this process; returns the trial records (`LearningResult.records`)."""
+        from drake_hopleg.learning.optimizers import make_optimizer
+        from drake_hopleg.learning.policy import reflex_policy_space
+        from drake_hopleg.learning.runner import run_learning
+
+        space = reflex_policy_space(*(self.space_bounds or ()))
+        settings = dict(self.optimizer_settings)
+        if self.optimizer == "rlpf":
+            settings.setdefault("budget", self.trials)
+        optimizer = make_optimizer(self.optimizer, space.dim, seed=self.seed, **settings)
+        result = run_learning(self.objective, space, optimizer, trials=self.trials,
+                              batch=self.batch, executor=None, progress=False)
+        return result.records
+
+
+def _run_job(job: LearningJob) -> list[dict[str, Any]]:
+    return job.run()
+
+
+def run_learning_jobs(
+    jobs: list[LearningJob], *, workers: int | None = None, progress: bool = True
+) -> list[list[dict[str, Any]]]:
+    """Runs independent learning jobs on a local process pool, one job per worker at a time.
+
+    Args:
+        jobs: the jobs.
+        workers: worker processes (None: os.cpu_count()); 1 runs them in this process.
+        progress: a tqdm bar over the finished trials.
+
+    Returns:
+        The records of every job, in the order of `jobs`.
+    """
+    from tqdm.auto import tqdm
+
+    if not jobs:
+        return []
+    workers = min(int(workers or os.cpu_count() or 1), len(jobs))
+    total = sum(job.trials for job in jobs)
+    results: list[list[dict[str, Any]] | None] = [None] * len(jobs)
+    with tqdm(total=total, unit="trial", disable=not progress, dynamic_ncols=True) as bar:
+        if workers == 1:
+            for index, job in enumerate(jobs):
+                results[index] = job.run()
+                bar.update(job.trials)
+            return results  # type: ignore[return-value]
+        for objective in {job.objective for job in jobs}:
+            objective.warm()  # inherited by the forked workers
+        context = multiprocessing.get_context("fork")
+        with ProcessPoolExecutor(workers, mp_context=context) as pool:
+            futures = {pool.submit(_run_job, job): index for index, job in enumerate(jobs)}
+            for future in as_completed(futures):
+                results[futures[future]] = future.result()
+                bar.update(jobs[futures[future]].trials)
+    return results  # type: ignore[return-value]

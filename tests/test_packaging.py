@@ -37,7 +37,7 @@ def test_diagram_names_every_system():
     diagram, _ = make_drop_diagram(DropConfig())
     names = {system.get_name() for system in diagram.GetSystems()}
     assert {"plant", "scene_graph", "reflex", "impedance_controller", "dc_motor",
-            "series_elastic_transmission", "ground_reaction_sensor", "drop_logger"} <= names
+            "series_elastic_transmission", "ground_reaction_sensor", "drop_recorder"} <= names
     assert not any(name.startswith("drake/") for name in names), names
 
 

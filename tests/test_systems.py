@@ -244,7 +244,7 @@ def _varying_inputs(j: int):
     """Inputs that change at every 0.25 ms substep (q, dq, tau_s, offset, omega_m)."""
     t = j * 2.5e-4
     return (math.pi / 2 + 0.01 * math.sin(400 * t), 0.5 * math.cos(300 * t),
-            3.0 * math.sin(250 * t), 0.002 * j % 0.01, 50.0 * math.sin(100 * t))
+            3.0 * math.sin(250 * t), (0.002 * j) % 0.01, 50.0 * math.sin(100 * t))
 
 
 def test_controller_pd_and_pi_at_the_samples_and_hold_between():
@@ -286,40 +286,44 @@ def test_controller_torque_reference_is_pd_law():
 
 
 def test_controller_saturation_and_conditional_integration():
-    config = ControllerConfig(torque_ki=2.5)
-    # Phase 1 (10 samples): large positive error -> +40 V, integral frozen at 0.
-    # Phase 2: moderately negative error -> linear, integrating (negative).
-    # Phase 3: large negative error -> -40 V, frozen again.  Phase 4: small positive error with
-    # a negative integral still saturated? No: it resumes as soon as the error pushes back.
+    # ki = 500 so that the integral alone can saturate the PI; current limit on so that a large
+    # rotor speed moves the lower bound above zero (saturated low while the error is positive).
+    config = ControllerConfig(torque_ki=500.0, current_limit_enabled=True, current_limit=17.9)
     q0 = config.knee_reference
+    phases = [  # (tau_s, omega_m) for 10 samples each
+        (-100.0, 0.0),  # e = +100: saturated high, pushes further -> frozen
+        (10.0, 0.0),  # e = -10: integrates until -10 + 500 I < -R i_max, then frozen
+        (300.0, 0.0),  # e = -300: saturated low, pushes further -> frozen
+        (-5.0, 700.0),  # e = +5 but lo = Kw 700 - R i_max = 38.0 V: saturated low, pushes back
+    ]
 
     def inputs(j):
-        k = j // 4
-        if k < 10:
-            tau_s = -100.0
-        elif k < 20:
-            tau_s = 20.0
-        elif k < 30:
-            tau_s = 300.0
-        else:
-            tau_s = -5.0
-        return (q0, 0.0, tau_s, 0.0, 0.0)
+        tau_s, omega = phases[j // 40]
+        return (q0, 0.0, tau_s, 0.0, omega)
 
-    n = 40 * 4
+    n = len(phases) * 40
     _, voltages, integrals = _run_controller(config, inputs, n, 2.5e-4)
     samples = [inputs(j) for j in range(0, n, 4)]
     expected_v, expected_integral = _reference_controller(samples, config)
     np.testing.assert_allclose(voltages[::4], expected_v, rtol=1e-12, atol=1e-12)
-    # integral read at the substep after each sample (its update has been processed).
+    # The integral read at the substep after each sample (its update has been processed).
     np.testing.assert_allclose(integrals[1::4], expected_integral, rtol=1e-12, atol=1e-15)
-    assert np.all(voltages[:40] == 40.0)
-    assert np.all(integrals[:41] == 0.0)  # frozen while saturated high with e > 0
-    assert np.all(np.diff(integrals[41:80:4]) < 0)  # resumed: e = -20 N m integrates
-    assert np.all(voltages[80:120] == -40.0)
-    frozen = integrals[81:120]
-    assert np.all(frozen == frozen[0])  # frozen while saturated low with e < 0
-    assert np.all(np.diff(integrals[121::4]) > 0)  # e = +5 pushes back: integrates again
-    assert integrals[-1] == pytest.approx(-20.0 * 10e-3 + 5.0 * 9e-3, rel=1e-12)
+
+    limit = R * 17.9  # 21.84 V < 40 V at omega = 0
+    integral_after = integrals[1::4]  # after each sample's update
+    v = voltages[::4]
+    assert np.allclose(v[:10], limit, rtol=1e-12) and np.all(integral_after[:10] == 0.0)
+    # Phase 2: integrates (e < 0) while linear, then freezes at saturation.
+    assert integral_after[10] == pytest.approx(-0.01) and integral_after[11] == pytest.approx(-0.02)
+    saturated_from = 10 + int(np.argmax(np.isclose(v[10:20], -limit, rtol=1e-12)))
+    assert 12 <= saturated_from < 20
+    frozen = integral_after[saturated_from - 1]
+    assert np.all(integral_after[saturated_from:30] == frozen)  # frozen through phase 3
+    assert np.allclose(v[saturated_from:30], -limit, rtol=1e-12)
+    # Phase 4: held at the (positive) lower bound, and the integral grows by e T each sample.
+    lower = KW * 700.0 - limit
+    assert np.allclose(v[30:], lower, rtol=1e-12)
+    np.testing.assert_allclose(np.diff(integral_after[29:]), 5.0 * 1e-3, rtol=1e-9)
 
 
 @pytest.mark.parametrize("omega", [0.0, 200.0, -500.0])

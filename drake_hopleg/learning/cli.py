@@ -38,7 +38,13 @@ from drake_hopleg.learning.runner import (
     write_trials_csv,
 )
 
-__all__ = ["build_parser", "convergence_figure", "main", "make_learning_optimizer"]
+__all__ = [
+    "build_parser",
+    "convergence_figure",
+    "main",
+    "make_learning_optimizer",
+    "ordered_records",
+]
 
 CASES = ("compliant", "rigid")
 CHECKPOINT_NAME = "checkpoint.json"
@@ -222,6 +228,30 @@ def convergence_figure(records: Sequence[Mapping[str, Any]], *, title: str):
     return fig
 
 
+_METRIC_ORDER = ("tau_max", "impact_time", "peak_grf", "peak_motor_torque_reflected", "t1",
+                 "t2", "theta_r")
+
+
+def ordered_records(records: Sequence[Mapping[str, Any]], space: PolicySpace) -> list[dict]:
+    """The records with their params in the space's order and their metrics in a fixed order.
+
+    Records reloaded from a checkpoint come back with sorted keys; ordering them here makes the
+    trials table of a resumed run byte-identical to that of an uninterrupted one.
+    """
+    out = []
+    for record in records:
+        record = dict(record)
+        params = record["params"]
+        record["params"] = {name: params[name] for name in space.names if name in params} | {
+            k: v for k, v in params.items() if k not in space.names}
+        metrics = record.get("metrics", {})
+        keys = [k for k in _METRIC_ORDER if k in metrics] + sorted(
+            k for k in metrics if k not in _METRIC_ORDER)
+        record["metrics"] = {k: metrics[k] for k in keys}
+        out.append(record)
+    return out
+
+
 def _summary(result, objective, args, budget: int, workers: int | str) -> dict[str, Any]:
     best = result.best_record
     t1, t2, theta_r = to_reflex_tuple(result.best_params)
@@ -286,7 +316,7 @@ def main(argv: list[str] | None = None) -> int:
             executor.shutdown()
 
     # Raw results first, the figure last.
-    write_trials_csv(out / "trials.csv", result.records)
+    write_trials_csv(out / "trials.csv", ordered_records(result.records, space))
     write_best_reflex_yaml(out / "best_reflex.yaml", result.best_params,
                            reward=result.best_reward, trial=result.best_trial)
     write_modes_yaml(out / "modes.yaml", result)
