@@ -503,6 +503,8 @@ class CaseEvidence:
     post_metrics: DropMetrics
     grf_peak_time_after_impact: float  # s, no reflex
     predicted_impact: float  # s
+    body_grf_no_reflex: float = math.nan  # N, max F_z later than IMPACT_TRANSIENT after impact
+    body_grf_best: float = math.nan  # N, the same with the best reflex
 
 
 def _grf_peak_after_impact(result: DropResult) -> float:
@@ -510,17 +512,27 @@ def _grf_peak_after_impact(result: DropResult) -> float:
     return float(s.time[int(np.argmax(s.grf_normal))] - m.impact_time)
 
 
+def body_grf_peak(result: DropResult, *, after: float = IMPACT_TRANSIENT) -> float:
+    """The largest normal GRF later than `after` [s] past the impact: the body's deceleration,
+    without the touchdown spike [N]."""
+    s, m = result.series, result.metrics
+    window = s.time >= m.impact_time + after
+    return float(np.max(s.grf_normal[window])) if window.any() else math.nan
+
+
 def gather_case_evidence(name: str, config: DropConfig, *, best: LearnedReflex,
                          post: LearnedReflex) -> CaseEvidence:
     """Simulates a case without a reflex, with its best reflex and with its best post-impact
     reflex."""
     none = simulate_drop(config, (0.0, 0.0, 0.0))
+    with_best = simulate_drop(config, best.as_tuple())
     return CaseEvidence(
         name=name, config=copy.deepcopy(config), no_reflex=none.metrics, best=best,
-        best_metrics=simulate_drop(config, best.as_tuple()).metrics, post=post,
+        best_metrics=with_best.metrics, post=post,
         post_metrics=simulate_drop(config, post.as_tuple()).metrics,
         grf_peak_time_after_impact=_grf_peak_after_impact(none),
-        predicted_impact=predicted_touchdown_time(config))
+        predicted_impact=predicted_touchdown_time(config),
+        body_grf_no_reflex=body_grf_peak(none), body_grf_best=body_grf_peak(with_best))
 
 
 def _reduction(before: float, after: float) -> float:
@@ -547,10 +559,22 @@ def claim_compliant_larger_grf(compliant: CaseEvidence, rigid: CaseEvidence) -> 
     c, r = compliant.best_metrics.peak_grf_100ms, rigid.best_metrics.peak_grf_100ms
     c0, r0 = compliant.no_reflex.peak_grf_100ms, rigid.no_reflex.peak_grf_100ms
     rel = (c - r) / r if r > 0 else math.nan
+    cb, rb = compliant.body_grf_best, rigid.body_grf_best
+    rel_body = (cb - rb) / rb if rb > 0 else math.nan
     if abs(rel) <= GRF_EQUAL_TOLERANCE:
-        verdict, reason = "DIFFERS", (
-            f"equal within {100 * GRF_EQUAL_TOLERANCE:.0f}% ({100 * rel:+.1f}%): the peak is the "
-            "ground damper's D*v spike at touchdown, set by the impact velocity, not by Kh")
+        spike = (f"the touchdown peaks are equal within {100 * GRF_EQUAL_TOLERANCE:.0f}% "
+                 f"({100 * rel:+.1f}%: the ground damper's D*v spike, set by the impact "
+                 "velocity, not by Kh)")
+        if abs(rel_body) <= GRF_EQUAL_TOLERANCE:
+            verdict, reason = "DIFFERS", spike + "; so is the deceleration phase"
+        elif rel_body > 0:
+            verdict, reason = "PASS", spike + (f"; during the deceleration the compliant GRF "
+                                               f"is {100 * rel_body:.0f}% larger")
+        else:
+            verdict, reason = "FAIL", spike + (
+                f"; during the deceleration the compliant GRF is {100 * -rel_body:.0f}% "
+                "SMALLER (the soft leg decelerates the body over a longer time): here the "
+                "compliant leg protects the joint and lowers the GRF")
     elif rel > 0:
         verdict, reason = "PASS", f"compliant GRF {100 * rel:.0f}% larger"
     else:
@@ -562,8 +586,12 @@ def claim_compliant_larger_grf(compliant: CaseEvidence, rigid: CaseEvidence) -> 
         "ground reaction force is larger.",
         "peak normal GRF in the 100 ms after impact, best reflex of each case [N]",
         "compliant > rigid",
-        f"compliant {c:.0f}, rigid {r:.0f} (no reflex: {c0:.0f} vs {r0:.0f})",
-        verdict, reason, dict(compliant=c, rigid=r, compliant_no_reflex=c0, rigid_no_reflex=r0))
+        f"compliant {c:.0f}, rigid {r:.0f} (no reflex: {c0:.0f} vs {r0:.0f}); after the "
+        f"touchdown spike: compliant {compliant.body_grf_best:.0f}, rigid {rigid.body_grf_best:.0f}"
+        f" (no reflex: {compliant.body_grf_no_reflex:.0f} vs {rigid.body_grf_no_reflex:.0f})",
+        verdict, reason, dict(compliant=c, rigid=r, compliant_no_reflex=c0, rigid_no_reflex=r0,
+                              compliant_body=compliant.body_grf_best,
+                              rigid_body=rigid.body_grf_best))
 
 
 def claim_compliant_peak_later(compliant: CaseEvidence, rigid: CaseEvidence) -> ClaimRow:
@@ -614,18 +642,19 @@ def claim_rigid_reflex_before_impact(rigid: CaseEvidence) -> ClaimRow:
         dict(t1_minus_impact=lead, theta_r=rigid.best.theta_r))
 
 
-def claim_compliant_post_impact_helps(compliant: CaseEvidence) -> ClaimRow:
+def claim_compliant_post_impact_helps(compliant: CaseEvidence, *,
+                                      significant: float = SIGNIFICANT_REDUCTION) -> ClaimRow:
     before = compliant.no_reflex.peak_link_torque
     after = compliant.post_metrics.peak_link_torque
     red = _reduction(before, after)
-    ok = red >= SIGNIFICANT_REDUCTION
+    ok = red >= significant
     return ClaimRow(
         "compliant_post_impact_reflex_helps", "V-A, VI",
         "Only in combination with passive compliance, the active impedance control has enough "
         "time to react and reduce the impact propagation to the transmission. ... the reflex "
         "can start just after the impact",
         "compliant tau* [N m] and reward: no reflex vs the best reflex with t1 >= impact",
-        f"a significant reduction (>= {100 * SIGNIFICANT_REDUCTION:.0f}%)",
+        f"a significant reduction (>= {100 * significant:.0f}%)",
         f"{before:.1f} -> {after:.1f} N m ({100 * red:.0f}% lower), reward "
         f"{compliant.no_reflex.reward:.3f} -> {compliant.post_metrics.reward:.3f}",
         "PASS" if ok else "FAIL",
@@ -636,14 +665,15 @@ def claim_compliant_post_impact_helps(compliant: CaseEvidence) -> ClaimRow:
              reward_post_impact=compliant.post_metrics.reward, t1=compliant.post.t1))
 
 
-def claim_rigid_needs_prediction(rigid: CaseEvidence) -> ClaimRow:
+def claim_rigid_needs_prediction(rigid: CaseEvidence, *,
+                                 significant: float = SIGNIFICANT_REDUCTION) -> ClaimRow:
     before = rigid.no_reflex.peak_link_torque
     post = rigid.post_metrics.peak_link_torque
     best = rigid.best_metrics.peak_link_torque
     red_post, red_best = _reduction(before, post), _reduction(before, best)
-    if red_post < SIGNIFICANT_REDUCTION <= red_best:
+    if red_post < significant <= red_best:
         verdict, reason = "PASS", "only a reflex that anticipates the impact helps"
-    elif red_post >= SIGNIFICANT_REDUCTION:
+    elif red_post >= significant:
         verdict, reason = "FAIL", "a reflex started after the impact already helps the rigid leg"
     else:
         verdict, reason = "DIFFERS", ("no reflex helps the rigid leg significantly, "
@@ -653,19 +683,20 @@ def claim_rigid_needs_prediction(rigid: CaseEvidence) -> ClaimRow:
         "active compliance by itself (without passive compliance) cannot significantly reduce "
         "the landing impacts unless the impact time can be predicted in advance",
         "rigid tau* [N m]: no reflex / best reflex restricted to t1 >= impact / unrestricted",
-        f"post-impact < {100 * SIGNIFICANT_REDUCTION:.0f}% lower, unrestricted >= "
-        f"{100 * SIGNIFICANT_REDUCTION:.0f}% lower",
+        f"post-impact < {100 * significant:.0f}% lower, unrestricted >= "
+        f"{100 * significant:.0f}% lower",
         f"{before:.1f} / {post:.1f} ({100 * red_post:.0f}%) / {best:.1f} ({100 * red_best:.0f}%)",
         verdict, reason,
         dict(no_reflex=before, post_impact=post, unrestricted=best, reduction_post=red_post,
              reduction_unrestricted=red_best))
 
 
-def claim_reflex_timing_depends_on_stiffness(compliant: CaseEvidence,
-                                             rigid: CaseEvidence) -> ClaimRow:
+def claim_reflex_timing_depends_on_stiffness(
+        compliant: CaseEvidence, rigid: CaseEvidence, *,
+        significant: float = SIGNIFICANT_REDUCTION) -> ClaimRow:
     rc = _reduction(compliant.no_reflex.peak_link_torque, compliant.post_metrics.peak_link_torque)
     rr = _reduction(rigid.no_reflex.peak_link_torque, rigid.post_metrics.peak_link_torque)
-    ok = rc >= SIGNIFICANT_REDUCTION and rc > rr + SIGNIFICANT_REDUCTION / 2
+    ok = rc >= significant and rc > rr + significant / 2
     return ClaimRow(
         "timing_depends_on_stiffness", "V-B",
         "depending on the joint stiffness, the motion reflex can be applied before or after the "
@@ -841,17 +872,19 @@ def claim_experiment_impact_time(detection: DetectionResult, gravity: float = 9.
 
 def evaluate_claims(compliant: CaseEvidence, rigid: CaseEvidence, *,
                     impact_rows: Sequence[ClaimRow] = (),
-                    detection: DetectionResult | None = None) -> list[ClaimRow]:
-    """Every claim row, computed from the evidence passed in."""
+                    detection: DetectionResult | None = None,
+                    significant: float = SIGNIFICANT_REDUCTION) -> list[ClaimRow]:
+    """Every claim row, computed from the evidence passed in; `significant` is the fraction
+    by which a reflex must lower tau* to count as a significant reduction."""
     rows = [
         claim_compliant_lower_torque(compliant, rigid),
         claim_compliant_larger_grf(compliant, rigid),
         claim_compliant_peak_later(compliant, rigid),
         claim_safe_region(compliant),
         claim_rigid_reflex_before_impact(rigid),
-        claim_compliant_post_impact_helps(compliant),
-        claim_rigid_needs_prediction(rigid),
-        claim_reflex_timing_depends_on_stiffness(compliant, rigid),
+        claim_compliant_post_impact_helps(compliant, significant=significant),
+        claim_rigid_needs_prediction(rigid, significant=significant),
+        claim_reflex_timing_depends_on_stiffness(compliant, rigid, significant=significant),
         claim_peak_impact_force(compliant, rigid),
     ]
     rows += list(impact_rows)

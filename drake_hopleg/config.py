@@ -396,8 +396,20 @@ def _check_keys(schema: type, data: Any, prefix: str = "") -> None:
             allowed = ", ".join(hints)
             raise ConfigError(f"{prefix}{key}: unknown configuration key; allowed here: {allowed}")
         sub = hints[key]
+        name = f"{prefix}{key}"
         if dataclasses.is_dataclass(sub):
-            _check_keys(sub, value, f"{prefix}{key}.")
+            _check_keys(sub, value, name + ".")
+        elif sub is bool:
+            if not isinstance(value, bool):
+                raise ConfigError(f"{name}: expected true or false, got {value!r}")
+        elif sub is int:
+            if isinstance(value, bool) or not isinstance(value, int):
+                raise ConfigError(f"{name}: expected an integer, got {value!r}")
+        elif sub is float:
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                raise ConfigError(f"{name}: expected a number, got {value!r}")
+        elif sub is str and not isinstance(value, str):
+            raise ConfigError(f"{name}: expected a string, got {value!r}")
 
 
 def config_from_yaml_text(text: str, *, base: DropConfig | None = None) -> DropConfig:

@@ -16,20 +16,28 @@ peak link torque does grow with h on the real leg.
 Strategies (`STRATEGIES`):
 
 - ``none``: no reflex; the impedance controller holds the knee at 90 deg.
-- ``learned``: a retraction reflex learned with RLPF (`drake_hopleg.learning`) on a reduced
-  budget at the reference height `SweepSettings.reference_height`, maximizing the paper's reward
-  exp(-c tau*).  The reflex is learned **once per grid point** and kept **fixed relative to the
-  predicted touchdown** t_td(h) = `predicted_touchdown_time` (the paper's landing prediction from
-  the height sensor): at every bisection height it starts at t_td(h) + (t1 - t_td(h_ref)).  It is
-  not re-learned per height because (a) that costs the learning budget at every bisection step
-  (x10), and (b) a stochastic optimizer re-run per height makes "safe at h" noisy, which breaks
-  the monotone bisection.  The RLPF prior (trial 0) is "no reflex", so the learned reflex is at
-  least as good as none at the reference height.
+- ``learned`` and ``detected`` are *layered* on ``none``: the leg lands without a reflex from
+  heights up to the passive safe height h0 of its (Kh, Kp, Kd), and with the reflex above it
+  (the switch is set by the height estimate; a retraction is not wanted for a 2 cm step: while
+  standing it and the re-extension after it load the gearbox more than the landing does).  The
+  reported safe height is the top of the reflex's safe range if the reflex is safe at h0 (so the
+  two safe ranges join; found by bisection from h0 upwards), else h0 itself
+  (``reflex_extends = false``).  Measured on this leg, a fixed reflex alone is unsafe at small
+  heights that are safe without it, so "reflex from h = 0" would not be monotone in h.
+- ``learned``: a retraction reflex learned with RLPF (`drake_hopleg.learning`, sharpened
+  weights, prior = no reflex) on a reduced budget (`SweepSettings.learning_trials`) at a
+  reference height: h0 + `SweepSettings.reference_offset` by default (the edge the reflex is
+  meant to push), maximizing the paper's reward exp(-c tau*).  The reflex is learned **once per
+  grid point** and kept **fixed relative to the predicted touchdown** t_td(h) =
+  `predicted_touchdown_time` (the paper's landing prediction from the height sensor): at every
+  bisection height it starts at t_td(h) + (t1 - t_td(h_ref)).  It is not re-learned per height
+  because (a) that costs the learning budget at every bisection step (about x9), and (b) a
+  stochastic optimizer re-run per height makes "safe at h" noisy, which breaks the bisection.
 - ``detected``: a reflex triggered by the detected contact (``reflex.trigger = "contact"``,
   foot force above ``reflex.contact_force_threshold``, plus ``reflex.detection_latency``), fixed
   shape t1 = 0, t2 = `SweepSettings.detected_duration` after detection; theta_r from the small
   grid `SweepSettings.detected_theta_grid`: the safe height is found for each theta_r and the
-  best one is kept.  Purely reactive: no prediction of the impact.
+  best one is kept.  Purely reactive: no prediction of the impact time.
 
 Horizon.  Every drop is simulated to t_td(h) + `SweepSettings.post_impact_horizon` (0.3 s by
 default: every peak of the landing lies within 0.15 s of touchdown), so the flight time scales
@@ -634,6 +642,11 @@ def evaluate_point(point: GridPoint, settings: SweepSettings, base: DropConfig) 
         return _json_clean(out)
     # A reflex strategy: no reflex up to the passive envelope h0, the reflex above it.
     h0 = passive["safe_height"]
+    if passive["safe_at_hi"]:  # nothing left for a reflex to add within the bracket
+        out.update(passive)
+        out.update(passive_safe_height=h0, reflex=None, reflex_extends=False)
+        out["wall_time_s"] = time.perf_counter() - start
+        return _json_clean(out)
     lo = settings.lo if h0 is None or not math.isfinite(h0) else h0
     out["passive_safe_height"] = h0
     if point.strategy == "learned":

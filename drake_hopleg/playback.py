@@ -280,22 +280,26 @@ def describe(result, *, label: str = "") -> list[str]:
         lines.append("no reflex")
     lines.append(f"impact at {m.impact_time * 1e3:.1f} ms after release")
     link_limit, motor_limit = config.safety.link_torque_limit, motor_limit_at_link(config)
+    link_verdict = "OVER" if m.peak_link_torque > link_limit else "ok"
+    motor_verdict = "OVER" if m.peak_motor_torque_reflected > motor_limit else "ok"
     lines.append(f"peak |link torque| {m.peak_link_torque:.1f} N m at "
                  f"{m.peak_link_torque_time_after_impact * 1e3:+.1f} ms after impact "
-                 f"(limit {link_limit:g} N m, {'OVER' if m.peak_link_torque > link_limit else 'ok'})")
-    lines.append(f"peak |motor torque| N K_t i {m.peak_motor_torque_reflected:.1f} N m at the link "
-                 f"(limit {motor_limit:g} N m, "
-                 f"{'OVER' if m.peak_motor_torque_reflected > motor_limit else 'ok'})")
+                 f"(limit {link_limit:g} N m, {link_verdict})")
+    lines.append(f"peak |motor torque| N K_t i {m.peak_motor_torque_reflected:.1f} N m at the "
+                 f"link (limit {motor_limit:g} N m, {motor_verdict})")
     if m.failed:
         lines.append(f"FAILED: {m.reason}")
     return lines
 
 
+def _css_color(color: tuple[float, float, float]) -> str:
+    return "#" + "".join(f"{int(255 * c):02x}" for c in color)
+
+
 def _caption_html(lines: Sequence[str], slow_motion: float) -> str:
     """A caption box and a script that sets the playback speed once the animation is loaded."""
     items = "<br>".join(html.escape(line) for line in lines[1:])
-    link = "#%02x%02x%02x" % tuple(int(255 * c) for c in LINK_COLOR)
-    motor = "#%02x%02x%02x" % tuple(int(255 * c) for c in MOTOR_COLOR)
+    link, motor = (_css_color(c) for c in (LINK_COLOR, MOTOR_COLOR))
     return f"""
 <div id="hopleg-caption" style="position:fixed;right:8px;top:28px;z-index:10;max-width:46%;
   font:12px/1.35 sans-serif;background:rgba(255,255,255,0.85);padding:6px 8px;border-radius:4px">
@@ -372,7 +376,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--no-serve", action="store_true",
                         help="do not keep the Meshcat server running (needs --html)")
     parser.add_argument("--fps", type=float, default=FRAMES_PER_SECOND,
-                        help=f"recorded frames per simulated second (default {FRAMES_PER_SECOND:g})")
+                        help="recorded frames per simulated second "
+                             f"(default {FRAMES_PER_SECOND:g})")
     args = parser.parse_args(argv)
     if args.no_serve and args.html is None:
         parser.error("--no-serve: nothing to show without --html FILE")

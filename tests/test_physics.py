@@ -66,7 +66,7 @@ def test_predicted_touchdown_with_slider_damping_matches_ode():
     B, m, h = config.leg.slider_damping, TOTAL_MASS, config.scenario.drop_height
 
     def fallen(_, x):
-        return x[1] + h  # x = [displacement, velocity]; event when displacement = -h
+        return x[0] + h  # x = [displacement, velocity]; event when displacement = -h
 
     fallen.terminal = True
     sol = integrate.solve_ivp(lambda _, x: [x[1], -G - B / m * x[1]], (0.0, 1.0), [0.0, 0.0],
@@ -258,7 +258,8 @@ def _flight_energy(time_step: float, rotor_offset: float):
     times = np.arange(0.0, config.scenario.horizon + 1e-9, 1e-3)
     energy, kinetic, knee = [], [], []
     for t in times:
-        sim.simulator.AdvanceTo(t)
+        if t > 0.0:  # AdvanceTo(0) would already apply the updates at t = 0
+            sim.simulator.AdvanceTo(t)
         theta_m, omega_m = rotor.value()
         q = h.knee.get_angle(plant_context)
         ke = h.plant.CalcKineticEnergy(plant_context)
@@ -302,10 +303,10 @@ def test_energy_of_a_pure_fall_matches_discrete_free_fall():
     # No spring energy: the only defect is the closed-form one of the discrete free fall.
     h = 1e-4
     t, energy, spring0, _, knee = _flight_energy(h, 0.0)
-    assert spring0 == 0.0
+    assert spring0 < 1e-20
     assert np.ptp(knee) < 1e-9
     np.testing.assert_allclose(energy - energy[0], -0.5 * TOTAL_MASS * G**2 * h * t,
-                               rtol=0, atol=1e-5)
+                               rtol=0, atol=1e-9)  # measured 5e-14 J
 
 
 # ----------------------------------------------------------------------------------------------

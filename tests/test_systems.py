@@ -373,18 +373,26 @@ def test_controller_actuation_delay_shifts_the_voltage(delay_samples):
 # Reflex: pulse through T dy/dt + y = pulse.
 
 
-def _lowpass_ode(t_end, t1, t2, theta_r, T):
-    """y(t_end) of the low-pass driven by the pulse, by numerical integration (piecewise)."""
-    y = 0.0
+def _lowpass_ode(times, t1, t2, theta_r, T):
+    """y(times) of the low-pass driven by the pulse, by numerical integration (piecewise, with
+    dense output); times < 0 give 0.  Accepts a scalar or an array."""
+    times = np.asarray(times, dtype=float)
+    t_end = max(float(np.max(times)), 0.0)
+    y, pieces = 0.0, []
     edges = sorted({0.0, min(t1, t_end), min(t2, t_end), t_end})
     for a, b in zip(edges[:-1], edges[1:], strict=True):
-        if b <= a:
-            continue
         u = theta_r if t1 <= a < t2 else 0.0
         sol = integrate.solve_ivp(lambda _, x, u=u: [(u - x[0]) / T], (a, b), [y],
-                                  method="DOP853", rtol=1e-12, atol=1e-14)
+                                  method="DOP853", rtol=1e-12, atol=1e-14, dense_output=True)
+        pieces.append((a, b, sol.sol))
         y = sol.y[0, -1]
-    return y
+    out = np.zeros_like(times)
+    for i, t in np.ndenumerate(times):
+        for a, b, f in pieces:
+            if a <= t <= b:
+                out[i] = f(t)[0]
+                break
+    return out if out.ndim else float(out)
 
 
 def test_filtered_pulse_shape():
@@ -401,9 +409,8 @@ def test_filtered_pulse_shape():
                                                                            rel=1e-12)
     # Against the ODE, on a grid spanning before, during and after the pulse.
     grid = np.array([0.02, 0.055, 0.07, 0.0899, 0.095, 0.12, 0.2])
-    values = filtered_pulse(grid, t1, t2, theta_r, T)
-    for t, y in zip(grid, values, strict=True):
-        assert y == pytest.approx(_lowpass_ode(t, t1, t2, theta_r, T), rel=1e-9, abs=1e-12)
+    np.testing.assert_allclose(filtered_pulse(grid, t1, t2, theta_r, T),
+                               _lowpass_ode(grid, t1, t2, theta_r, T), rtol=1e-9, atol=1e-12)
     # Continuous at t2, non-negative, bounded by theta_r.
     assert filtered_pulse(t2 - 1e-9, t1, t2, theta_r, T) == pytest.approx(y2, rel=1e-6)
     dense = filtered_pulse(np.linspace(0, 0.3, 3001), t1, t2, theta_r, T)
@@ -441,8 +448,8 @@ def _run_reflex(config: ReflexConfig, force_at, torque_at, t_end, substep=2.5e-4
 def test_reflex_time_trigger_follows_filtered_pulse():
     config = ReflexConfig(t1=0.01, t2=0.03, theta_r=0.3, filter_time_constant=0.01)
     t, offset, pulse, detection = _run_reflex(config, lambda t: 0.0, lambda t: 0.0, 0.06)
-    np.testing.assert_allclose(offset, [_lowpass_ode(x, 0.01, 0.03, 0.3, 0.01) for x in t],
-                               rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(offset, _lowpass_ode(t, 0.01, 0.03, 0.3, 0.01), rtol=1e-9,
+                               atol=1e-12)
     np.testing.assert_array_equal(pulse, np.where((t >= 0.01 - 1e-12) & (t < 0.03 - 1e-12),
                                                   0.3, 0.0))
     assert np.all(detection == 0.0)
@@ -465,7 +472,8 @@ def test_reflex_contact_trigger_starts_at_detection(latency):
     assert np.all(detection[before] == -1.0)
     after = t > 0.021 + 1e-12
     np.testing.assert_allclose(detection[after], t0, rtol=0, atol=1e-15)
-    expected = [_lowpass_ode(x - t0, 0.0, 0.02, 0.25, 0.01) if x >= t0 else 0.0 for x in t]
+    expected = np.where(t >= t0, _lowpass_ode(np.maximum(t - t0, 0.0), 0.0, 0.02, 0.25, 0.01),
+                        0.0)
     np.testing.assert_allclose(offset, expected, rtol=1e-9, atol=1e-12)
     assert offset[after].max() > 0.1
 

@@ -56,48 +56,101 @@ class UsageError(ValueError):
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
-        prog="hopleg learn", description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--case", choices=CASES, default="compliant",
-                        help="named drop configuration (Sec. V A / B); default compliant")
-    parser.add_argument("--config", type=Path, default=None,
-                        help="YAML drop configuration applied over --case")
+        prog="hopleg learn",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument(
+        "--case",
+        choices=CASES,
+        default="compliant",
+        help="named drop configuration (Sec. V A / B); default compliant",
+    )
+    parser.add_argument(
+        "--config", type=Path, default=None, help="YAML drop configuration applied over --case"
+    )
     parser.add_argument("--trials", type=int, default=500, help="number of drops (default 500)")
-    parser.add_argument("--optimizer", default="rlpf",
-                        help=f"one of {', '.join(OPTIMIZERS)} (default rlpf)")
-    parser.add_argument("--batch", type=int, default=1,
-                        help="trials per round, evaluated in parallel (default 1 = sequential)")
+    parser.add_argument(
+        "--optimizer", default="rlpf", help=f"one of {', '.join(OPTIMIZERS)} (default rlpf)"
+    )
+    parser.add_argument(
+        "--batch",
+        type=int,
+        default=1,
+        help="trials per round, evaluated in parallel (default 1 = sequential)",
+    )
     where = parser.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=int, default=None,
-                       help="local worker processes (default: all cores)")
-    where.add_argument("--scheduler", default=None,
-                       help="Dask scheduler address tcp://host:port, or 'local' for a "
-                            "LocalCluster")
+    where.add_argument(
+        "--workers", type=int, default=None, help="local worker processes (default: all cores)"
+    )
+    where.add_argument(
+        "--scheduler",
+        default=None,
+        help="Dask scheduler address tcp://host:port, or 'local' for a LocalCluster",
+    )
     parser.add_argument("--seed", type=int, default=0, help="optimizer seed (default 0)")
-    parser.add_argument("--out", type=Path, default=Path("results/learn"),
-                        help="output folder (default results/learn)")
-    parser.add_argument("--resume", action="store_true",
-                        help="continue the run whose checkpoint.json is in --out")
-    parser.add_argument("--budget", type=int, default=None,
-                        help="RLPF: planned trials of the sigma schedule (default: --trials, or "
-                             "the checkpoint's on --resume)")
-    parser.add_argument("--weighting", choices=("raw", "sharpened"), default="raw",
-                        help="RLPF resampling weights (default raw = R_i / sum R)")
-    parser.add_argument("--beta", type=float, default=5.0,
-                        help="RLPF sharpening exponent (with --weighting sharpened)")
-    parser.add_argument("--n-init", type=int, default=10,
-                        help="RLPF initial uniform trials (default 10)")
-    parser.add_argument("--t1-min", type=float, default=0.0,
-                        help="reflex onset lower bound [s since release] (default 0)")
-    parser.add_argument("--t1-max", type=float, default=0.4,
-                        help="reflex onset upper bound [s since release] (default 0.4; impact "
-                             "is near 0.2 s for a 0.2 m drop)")
-    parser.add_argument("--duration-max", type=float, default=0.25,
-                        help="reflex duration t2 - t1 upper bound [s] (default 0.25)")
-    parser.add_argument("--theta-max", type=float, default=0.6,
-                        help="retraction angle upper bound [rad] (default 0.6; lower bound 0)")
-    parser.add_argument("--filter-tau", type=float, default=None,
-                        help="reflex low-pass time constant [s] (default: the config's)")
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=Path("results/learn"),
+        help="output folder (default results/learn)",
+    )
+    parser.add_argument(
+        "--resume", action="store_true", help="continue the run whose checkpoint.json is in --out"
+    )
+    parser.add_argument(
+        "--budget",
+        type=int,
+        default=None,
+        help="RLPF: planned trials of the sigma schedule (default: --trials, or "
+        "the checkpoint's on --resume)",
+    )
+    parser.add_argument(
+        "--weighting",
+        choices=("raw", "sharpened"),
+        default="raw",
+        help="RLPF resampling weights (default raw = R_i / sum R)",
+    )
+    parser.add_argument(
+        "--beta",
+        type=float,
+        default=5.0,
+        help="RLPF sharpening exponent (with --weighting sharpened)",
+    )
+    parser.add_argument(
+        "--n-init", type=int, default=10, help="RLPF initial uniform trials (default 10)"
+    )
+    parser.add_argument(
+        "--t1-min",
+        type=float,
+        default=0.0,
+        help="reflex onset lower bound [s since release] (default 0)",
+    )
+    parser.add_argument(
+        "--t1-max",
+        type=float,
+        default=0.4,
+        help="reflex onset upper bound [s since release] (default 0.4; impact "
+        "is near 0.2 s for a 0.2 m drop)",
+    )
+    parser.add_argument(
+        "--duration-max",
+        type=float,
+        default=0.25,
+        help="reflex duration t2 - t1 upper bound [s] (default 0.25)",
+    )
+    parser.add_argument(
+        "--theta-max",
+        type=float,
+        default=0.6,
+        help="retraction angle upper bound [rad] (default 0.6; lower bound 0)",
+    )
+    parser.add_argument(
+        "--filter-tau",
+        type=float,
+        default=None,
+        help="reflex low-pass time constant [s] (default: the config's)",
+    )
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     return parser
 
@@ -114,8 +167,9 @@ def make_learning_optimizer(
 ):
     """An optimizer by name with this command's settings (RLPF gets budget, weighting...)."""
     if name == "rlpf":
-        return make_optimizer(name, dim, seed=seed, budget=budget, weighting=weighting,
-                              beta=beta, n_init=n_init)
+        return make_optimizer(
+            name, dim, seed=seed, budget=budget, weighting=weighting, beta=beta, n_init=n_init
+        )
     return make_optimizer(name, dim, seed=seed)
 
 
@@ -135,7 +189,8 @@ def _checked(args: argparse.Namespace) -> tuple[Any, PolicySpace, Any, int]:
         raise UsageError(f"--batch ({args.batch}) must not exceed --trials ({args.trials})")
     if args.optimizer not in OPTIMIZERS:
         raise UsageError(
-            f"unknown --optimizer {args.optimizer!r}; choose one of {', '.join(OPTIMIZERS)}")
+            f"unknown --optimizer {args.optimizer!r}; choose one of {', '.join(OPTIMIZERS)}"
+        )
     if args.workers is not None and args.workers < 1:
         raise UsageError(f"--workers must be >= 1, got {args.workers}")
     if args.seed < 0:
@@ -145,8 +200,9 @@ def _checked(args: argparse.Namespace) -> tuple[Any, PolicySpace, Any, int]:
     if not (math.isfinite(args.beta) and args.beta > 0):
         raise UsageError(f"--beta must be finite and > 0, got {args.beta}")
     try:
-        space = reflex_policy_space((args.t1_min, args.t1_max), (0.0, args.duration_max),
-                                    (0.0, args.theta_max))
+        space = reflex_policy_space(
+            (args.t1_min, args.t1_max), (0.0, args.duration_max), (0.0, args.theta_max)
+        )
     except ValueError as error:
         raise UsageError(f"bad policy-space bounds: {error}") from error
     try:
@@ -160,12 +216,19 @@ def _checked(args: argparse.Namespace) -> tuple[Any, PolicySpace, Any, int]:
         t1, t2, theta_r = to_reflex_tuple(space.params_from_unit(np.ones(space.dim)))
         probe = copy.deepcopy(config)
         probe.reflex.t1, probe.reflex.t2, probe.reflex.theta_r = t1, t2, theta_r
-        validate(probe)
+        try:
+            validate(probe)
+        except ConfigError as error:
+            raise UsageError(
+                f"bad policy-space bounds (--t1-max/--duration-max/--theta-max): the extreme "
+                f"reflex t1={t1}, t2={t2}, theta_r={theta_r} is not valid: {error}"
+            ) from error
     except ConfigError as error:
         raise UsageError(str(error)) from error
     if args.t1_max >= config.scenario.horizon:
-        raise UsageError(f"--t1-max ({args.t1_max} s) must be below the horizon "
-                         f"({config.scenario.horizon} s)")
+        raise UsageError(
+            f"--t1-max ({args.t1_max} s) must be below the horizon ({config.scenario.horizon} s)"
+        )
     label = args.case if args.config is None else f"{args.case}+{args.config.name}"
     objective = DropObjective.from_config(config, case=label)
 
@@ -179,16 +242,24 @@ def _checked(args: argparse.Namespace) -> tuple[Any, PolicySpace, Any, int]:
         if budget is None:
             budget = stored["settings"].get("optimizer_settings", {}).get("budget")
     elif checkpoint.exists():
-        raise UsageError(f"{checkpoint} exists; pass --resume to continue that run or choose "
-                         "another --out (nothing was overwritten)")
+        raise UsageError(
+            f"{checkpoint} exists; pass --resume to continue that run or choose "
+            "another --out (nothing was overwritten)"
+        )
     if budget is None:
         budget = args.trials
     if budget < 1:
         raise UsageError(f"--budget must be >= 1, got {budget}")
     try:
         optimizer = make_learning_optimizer(
-            args.optimizer, space.dim, seed=args.seed, budget=int(budget),
-            weighting=args.weighting, beta=args.beta, n_init=args.n_init)
+            args.optimizer,
+            space.dim,
+            seed=args.seed,
+            budget=int(budget),
+            weighting=args.weighting,
+            beta=args.beta,
+            n_init=args.n_init,
+        )
     except ValueError as error:
         raise UsageError(str(error)) from error
     return objective, space, optimizer, int(budget)
@@ -209,11 +280,24 @@ def convergence_figure(records: Sequence[Mapping[str, Any]], *, title: str):
     failed = np.array([bool(r["failed"]) for r in records])
     best = np.maximum.accumulate(rewards) if rewards.size else rewards
     fig, ax = plt.subplots(figsize=(7.0, 4.0), layout="constrained")
-    ax.plot(trials[~failed], rewards[~failed], ".", ms=3, color="tab:blue", alpha=0.6,
-            label="reward of trial")
+    ax.plot(
+        trials[~failed],
+        rewards[~failed],
+        ".",
+        ms=3,
+        color="tab:blue",
+        alpha=0.6,
+        label="reward of trial",
+    )
     if failed.any():
-        ax.plot(trials[failed], rewards[failed], "x", ms=4, color="tab:red",
-                label=f"failed trial ({int(failed.sum())})")
+        ax.plot(
+            trials[failed],
+            rewards[failed],
+            "x",
+            ms=4,
+            color="tab:red",
+            label=f"failed trial ({int(failed.sum())})",
+        )
     ax.plot(trials, best, "-", color="k", lw=1.5, label="best so far")
     ok = rewards[~failed]
     if ok.size:
@@ -228,8 +312,15 @@ def convergence_figure(records: Sequence[Mapping[str, Any]], *, title: str):
     return fig
 
 
-_METRIC_ORDER = ("tau_max", "impact_time", "peak_grf", "peak_motor_torque_reflected", "t1",
-                 "t2", "theta_r")
+_METRIC_ORDER = (
+    "tau_max",
+    "impact_time",
+    "peak_grf",
+    "peak_motor_torque_reflected",
+    "t1",
+    "t2",
+    "theta_r",
+)
 
 
 def ordered_records(records: Sequence[Mapping[str, Any]], space: PolicySpace) -> list[dict]:
@@ -243,10 +334,12 @@ def ordered_records(records: Sequence[Mapping[str, Any]], space: PolicySpace) ->
         record = dict(record)
         params = record["params"]
         record["params"] = {name: params[name] for name in space.names if name in params} | {
-            k: v for k, v in params.items() if k not in space.names}
+            k: v for k, v in params.items() if k not in space.names
+        }
         metrics = record.get("metrics", {})
         keys = [k for k in _METRIC_ORDER if k in metrics] + sorted(
-            k for k in metrics if k not in _METRIC_ORDER)
+            k for k in metrics if k not in _METRIC_ORDER
+        )
         record["metrics"] = {k: metrics[k] for k in keys}
         out.append(record)
     return out
@@ -265,10 +358,15 @@ def _summary(result, objective, args, budget: int, workers: int | str) -> dict[s
         "budget": budget,
         "workers": workers,
         "failed_trials": int(sum(bool(r["failed"]) for r in result.records)),
-        "best": {"trial": result.best_trial, "reward": result.best_reward,
-                 "t1": t1, "t2": t2, "theta_r": theta_r,
-                 "tau_max": best["metrics"].get("tau_max"),
-                 "impact_time": best["metrics"].get("impact_time")},
+        "best": {
+            "trial": result.best_trial,
+            "reward": result.best_reward,
+            "t1": t1,
+            "t2": t2,
+            "theta_r": theta_r,
+            "tau_max": best["metrics"].get("tau_max"),
+            "impact_time": best["metrics"].get("impact_time"),
+        },
         "elapsed_s": result.elapsed_s,
         "resumed_trials": result.resumed_trials,
     }
@@ -289,15 +387,19 @@ def main(argv: list[str] | None = None) -> int:
     if args.scheduler is None:
         workers: int | str = min(args.workers or os.cpu_count() or 1, args.batch)
         if args.batch == 1 and (args.workers or 1) > 1:
-            print("hopleg learn: note: --batch 1 evaluates one trial at a time; running "
-                  "in-process (use --batch B to use several workers)", file=sys.stderr)
+            print(
+                "hopleg learn: note: --batch 1 evaluates one trial at a time; running "
+                "in-process (use --batch B to use several workers)",
+                file=sys.stderr,
+            )
     else:
         workers = args.scheduler
     try:
         executor = make_rollout_executor(
             objective,
             workers=None if args.scheduler is not None else int(workers),
-            scheduler=args.scheduler)
+            scheduler=args.scheduler,
+        )
     except (ValueError, ConnectionError, OSError, TimeoutError) as error:
         print(f"hopleg learn: error: {error} (nothing was written)", file=sys.stderr)
         return 2
@@ -305,9 +407,16 @@ def main(argv: list[str] | None = None) -> int:
     out: Path = args.out
     try:
         result = run_learning(
-            objective, space, optimizer, trials=args.trials, batch=args.batch,
-            executor=executor, checkpoint_path=out / CHECKPOINT_NAME, resume=args.resume,
-            progress=not args.quiet)
+            objective,
+            space,
+            optimizer,
+            trials=args.trials,
+            batch=args.batch,
+            executor=executor,
+            checkpoint_path=out / CHECKPOINT_NAME,
+            resume=args.resume,
+            progress=not args.quiet,
+        )
     except (ValueError, FileExistsError) as error:
         print(f"hopleg learn: error: {error}", file=sys.stderr)
         return 2
@@ -317,8 +426,12 @@ def main(argv: list[str] | None = None) -> int:
 
     # Raw results first, the figure last.
     write_trials_csv(out / "trials.csv", ordered_records(result.records, space))
-    write_best_reflex_yaml(out / "best_reflex.yaml", result.best_params,
-                           reward=result.best_reward, trial=result.best_trial)
+    write_best_reflex_yaml(
+        out / "best_reflex.yaml",
+        result.best_params,
+        reward=result.best_reward,
+        trial=result.best_trial,
+    )
     write_modes_yaml(out / "modes.yaml", result)
     atomic_write_text(out / "config.yaml", config_to_yaml(objective.config()))
     summary = _summary(result, objective, args, budget, workers)
@@ -328,19 +441,24 @@ def main(argv: list[str] | None = None) -> int:
     fig = convergence_figure(
         result.records,
         title=f"Learning convergence (cf. Fig. 7): {objective.case} case, {args.optimizer}, "
-              f"seed {args.seed}")
+        f"seed {args.seed}",
+    )
     for suffix in ("png", "svg"):
         atomic_savefig(fig, out / f"convergence.{suffix}", dpi=150)
     plt.close(fig)
 
     best = summary["best"]
     tau = best["tau_max"]
-    print(f"best reward {best['reward']:.5f} (tau* {tau:.2f} N m) at trial {best['trial']} of "
-          f"{summary['trials']}: t1 {best['t1']:.4f} s, t2 {best['t2']:.4f} s, theta_r "
-          f"{best['theta_r']:.4f} rad; impact at {best['impact_time']:.4f} s; "
-          f"{summary['failed_trials']} failed; {result.elapsed_s:.1f} s")
-    print(f"wrote {out}/trials.csv, best_reflex.yaml, modes.yaml, checkpoint.json, "
-          "convergence.png/.svg")
+    print(
+        f"best reward {best['reward']:.5f} (tau* {tau:.2f} N m) at trial {best['trial']} of "
+        f"{summary['trials']}: t1 {best['t1']:.4f} s, t2 {best['t2']:.4f} s, theta_r "
+        f"{best['theta_r']:.4f} rad; impact at {best['impact_time']:.4f} s; "
+        f"{summary['failed_trials']} failed; {result.elapsed_s:.1f} s"
+    )
+    print(
+        f"wrote {out}/trials.csv, best_reflex.yaml, modes.yaml, checkpoint.json, "
+        "convergence.png/.svg"
+    )
     return 0
 
 

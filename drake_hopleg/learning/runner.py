@@ -554,8 +554,8 @@ def make_executor(
     Args:
         workers: number of worker processes (None: serial unless a scheduler is given).
         scheduler: None (local processes), "local" (start a Dask LocalCluster with `workers`
-            single-threaded worker processes, default os.cpu_count(), no dashboard, free
-            ports), or a scheduler address "tcp://host:port" of a running Dask cluster.
+            single-threaded worker processes, default os.cpu_count(), scheduler and dashboard
+            on free ports), or a scheduler address "tcp://host:port" of a running Dask cluster.
         connect_timeout_s: how long to try reaching a remote scheduler [s].
 
     Returns:
@@ -581,7 +581,7 @@ def make_executor(
             n_workers=int(workers) if workers is not None else os.cpu_count() or 1,
             threads_per_worker=1,
             processes=True,
-            dashboard_address=None,
+            dashboard_address=":0",  # a free port; None would try the fixed :8787
         )
         return DaskExecutor(distributed.Client(cluster), cluster)
     if workers is not None:

@@ -1,0 +1,124 @@
+"""The paper's claims (Sec. V-VII) checked against this model: claims.csv, claims.md, claims.json.
+
+Every value is computed here from simulations, never typed in: for each case (compliant, rigid)
+a drop without reflex, with the best learned reflex and with the best reflex restricted to start
+after the predicted impact; drops of 0.09-0.21 m for the impact-time predictions; a 0.1 m drop
+with simulated sensors for the detection claims (Sec. VI).  The reflexes come from --reflex-dir
+(best_reflex_<case>.yaml and best_reflex_<case>_post_impact.yaml) or are learned here with RLPF
+(500 trials; --quick: 24).  Inputs can be changed with --set CASE.FIELD=VALUE (CASE: compliant,
+rigid or all), e.g. --set rigid.transmission.stiffness=3000; the table follows.
+
+The raw evidence (metrics of every run, the reflexes) is saved as evidence.json before the table.
+Verdicts: PASS = reproduced; FAIL = contradicted; DIFFERS = direction holds or cannot be tested
+here, the number does not.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import dataclasses
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+try:
+    import drake_hopleg  # noqa: F401
+except ModuleNotFoundError:  # run as `python studies/<this>.py` from an uninstalled checkout
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from drake_hopleg.case_studies import (  # noqa: E402
+    SIGNIFICANT_REDUCTION,
+    add_learning_arguments,
+    case_overrides,
+    configured_case,
+    detect_impact,
+    evaluate_claims,
+    gather_case_evidence,
+    impact_time_rows,
+    learning_trials,
+    maybe_executor,
+    metrics_dict,
+    obtain_reflex,
+    write_claims,
+)
+from drake_hopleg.config import CASES  # noqa: E402
+from drake_hopleg.drop import simulate_drop  # noqa: E402
+from drake_hopleg.fileio import atomic_write_json  # noqa: E402
+
+
+def evidence_json(evidence) -> dict:
+    return dict(
+        name=evidence.name, best=evidence.best.to_dict(), post=evidence.post.to_dict(),
+        no_reflex=metrics_dict(evidence.no_reflex), best_metrics=metrics_dict(
+            evidence.best_metrics), post_metrics=metrics_dict(evidence.post_metrics),
+        grf_peak_time_after_impact=evidence.grf_peak_time_after_impact,
+        predicted_impact=evidence.predicted_impact,
+        body_grf_no_reflex=evidence.body_grf_no_reflex, body_grf_best=evidence.body_grf_best,
+        stiffness=evidence.config.transmission.stiffness,
+        kp=evidence.config.controller.position_stiffness,
+        drop_height=evidence.config.scenario.drop_height)
+
+
+def main(argv: Sequence[str] | None = None) -> dict[str, Path]:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--out", type=Path, default=Path("results/claims"), help="output folder")
+    parser.add_argument("--quick", action="store_true",
+                        help="short mode: few RLPF trials, 0.35 s horizon (smoke test)")
+    parser.add_argument("--set", dest="overrides", action="append", default=[],
+                        metavar="CASE.FIELD=VALUE",
+                        help="config override, CASE = compliant, rigid or all (repeatable)")
+    parser.add_argument("--significant", type=float, default=SIGNIFICANT_REDUCTION,
+                        help="fraction by which a reflex must lower tau* to count as a "
+                             "significant reduction (default %(default)s)")
+    parser.add_argument("--detection-height", type=float, default=0.1,
+                        help="drop height of the detection claims [m] (paper: 0.1)")
+    add_learning_arguments(parser)
+    args = parser.parse_args(argv)
+    out = args.out
+    trials = learning_trials(args)
+    horizon = 0.35 if args.quick else None
+    overrides = case_overrides(args.overrides)
+    start = time.perf_counter()
+    evidence = {}
+    executor = maybe_executor(args.workers)
+    try:
+        for case in CASES:
+            config = configured_case(case, overrides[case], horizon=horizon)
+            reflexes = {restrict: obtain_reflex(
+                case, config, reflex_dir=args.reflex_dir, trials=trials, seed=args.seed,
+                restrict=restrict, out_dir=out, executor=executor, weighting=args.weighting)
+                for restrict in (None, "post_impact")}
+            evidence[case] = gather_case_evidence(case, config, best=reflexes[None],
+                                                  post=reflexes["post_impact"])
+    finally:
+        if executor is not None:
+            executor.shutdown()
+    base = configured_case("compliant", overrides["compliant"], horizon=horizon)
+    impact_rows = impact_time_rows(base, heights=(0.1, 0.2), height_error=0.01)
+    probe = copy.deepcopy(base)
+    probe.scenario.drop_height = args.detection_height
+    detection = detect_impact(simulate_drop(probe, (0.0, 0.0, 0.0)),
+                              contact_threshold=probe.reflex.contact_force_threshold,
+                              torque_threshold=probe.reflex.torque_threshold)
+    atomic_write_json(out / "evidence.json", dict(
+        cases={case: evidence_json(e) for case, e in evidence.items()},
+        impact_time_rows=[dataclasses.asdict(r) for r in impact_rows],
+        detection=detection.as_dict(), overrides=args.overrides, trials=trials,
+        seed=args.seed, quick=bool(args.quick), significant=args.significant,
+        elapsed_s=time.perf_counter() - start))
+    rows = evaluate_claims(evidence["compliant"], evidence["rigid"], impact_rows=impact_rows,
+                           detection=detection, significant=args.significant)
+    paths = write_claims(out, rows, title="Claims of Dallali et al. (2014) checked against "
+                                          "this model")
+    paths["evidence"] = out / "evidence.json"
+    for row in rows:
+        print(f"{row.verdict:8s} {row.claim_id}: {row.value}")
+    for name, path in paths.items():
+        print(f"wrote {name}: {path}")
+    return paths
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,203 @@
+"""Fig. 7: learning convergence of the landing reflex, and RLPF against its baselines.
+
+1. RLPF (sequential, as in the paper) learns (t1, t2, theta_r) over 500 drops (--quick: 40) for
+   the compliant and the rigid case; reward per trial and best so far (the paper's Fig. 7 shows
+   the rigid case).
+2. RLPF, uniform random search, PoWER (started at the centre) and CMA-ES on the same budget for
+   the rigid case, several seeds: median best-so-far reward and its spread (min-max band).
+
+Independent runs execute in parallel on --workers processes (each run is serial in its worker,
+so the records equal those of `hopleg learn --batch 1` with the same seed).  Writes into --out,
+raw data first: fig7_trials.csv (every trial of every run), fig7_runs.json (settings and the best
+of each run), best_reflex_compliant.yaml and best_reflex_rigid.yaml (the best reflex found for
+each case over all its runs; `hopleg drop --reflex-file`), then fig7_learning_convergence.png/.svg
+and fig7_optimizer_comparison.png/.svg.  --replot remakes the figures from the CSV.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import os
+import sys
+import time
+from collections import defaultdict
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from drake_hopleg.fileio import atomic_savefig, atomic_write_json, atomic_write_text  # noqa: E402
+from drake_hopleg.learning.policy import to_reflex_tuple  # noqa: E402
+from drake_hopleg.learning.runner import write_best_reflex_yaml  # noqa: E402
+
+CASES = ("compliant", "rigid")
+METHODS = ("rlpf", "random", "power", "cmaes")
+METHOD_LABELS = {"rlpf": "RLPF", "random": "uniform random", "power": "PoWER (centre start)",
+                 "cmaes": "CMA-ES"}
+COLUMNS = ("part", "case", "optimizer", "seed", "trial", "reward", "failed", "t1", "duration",
+           "t2", "theta_r", "tau_max", "impact_time", "peak_grf", "reason")
+
+
+def _sizes(quick: bool) -> dict:
+    if quick:
+        return {"convergence_trials": 40, "comparison_seeds": 1, "comparison_trials": 20}
+    # 2 x 500 + 4 methods x 3 seeds x 300 = 4600 trials: ~4.6 min on 2 cores at 0.12 s/trial.
+    return {"convergence_trials": 500, "comparison_seeds": 3, "comparison_trials": 300}
+
+
+def _simulate(args: argparse.Namespace) -> None:
+    from drake_hopleg.rollouts import DropObjective, LearningJob, run_learning_jobs
+
+    sizes = _sizes(args.quick)
+    objectives = {case: DropObjective.for_case(case) for case in CASES}
+    rlpf = (("weighting", args.weighting),)
+    jobs = [LearningJob(objectives[case], "rlpf", 0, sizes["convergence_trials"],
+                        optimizer_settings=rlpf, label="convergence") for case in CASES]
+    jobs += [LearningJob(objectives["rigid"], method, seed, sizes["comparison_trials"],
+                         optimizer_settings=rlpf if method == "rlpf" else (),
+                         label="comparison")
+             for method in METHODS for seed in range(sizes["comparison_seeds"])]
+    total = sum(job.trials for job in jobs)
+    print(f"{len(jobs)} runs, {total} drops on {args.workers or os.cpu_count()} workers",
+          flush=True)
+    start = time.perf_counter()
+    all_records = run_learning_jobs(jobs, workers=args.workers)
+    wall = time.perf_counter() - start
+
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(COLUMNS)
+    runs, best_by_case = [], {}
+    for job, records in zip(jobs, all_records, strict=True):
+        case = job.objective.case
+        for r in records:
+            m, p = r["metrics"], r["params"]
+            t1, t2, theta_r = to_reflex_tuple(p)
+            writer.writerow([job.label, case, job.optimizer, job.seed, r["trial"],
+                             repr(r["reward"]), "true" if r["failed"] else "false",
+                             repr(t1), repr(p["duration"]), repr(t2), repr(theta_r),
+                             repr(m.get("tau_max")), repr(m.get("impact_time")),
+                             repr(m.get("peak_grf")), r["reason"]])
+        best = max(records, key=lambda r: r["reward"])
+        t1, t2, theta_r = to_reflex_tuple(best["params"])
+        run = {"part": job.label, "case": case, "optimizer": job.optimizer, "seed": job.seed,
+               "trials": job.trials, "failed": sum(bool(r["failed"]) for r in records),
+               "best": {"trial": best["trial"], "reward": best["reward"], "t1": t1, "t2": t2,
+                        "theta_r": theta_r, "tau_max": best["metrics"].get("tau_max"),
+                        "impact_time": best["metrics"].get("impact_time"),
+                        "t1_minus_impact": t1 - best["metrics"].get("impact_time")}}
+        runs.append(run)
+        if case not in best_by_case or best["reward"] > best_by_case[case][0]["reward"]:
+            best_by_case[case] = (best, run)
+    atomic_write_text(args.out / "fig7_trials.csv", buffer.getvalue())
+    atomic_write_json(args.out / "fig7_runs.json", {
+        "figure": "Fig. 7", "quick": args.quick, "sizes": sizes, "weighting": args.weighting,
+        "wall_s": wall, "drops": total, "runs": runs,
+        "best_reflex_source": {case: {k: run[k] for k in ("part", "optimizer", "seed")}
+                               for case, (_, run) in best_by_case.items()}})
+    for case, (best, _) in best_by_case.items():
+        write_best_reflex_yaml(args.out / f"best_reflex_{case}.yaml", best["params"],
+                               reward=best["reward"], trial=best["trial"])
+    print(f"simulated {total} drops in {wall:.1f} s ({total / wall:.1f} drops/s)")
+    for run in runs:
+        b = run["best"]
+        print(f"  {run['part']:<11} {run['case']:<9} {run['optimizer']:<6} seed {run['seed']}: "
+              f"best r {b['reward']:.5f} (tau* {b['tau_max']:.2f} N m) at trial {b['trial']}; "
+              f"t1 {b['t1']:.4f} t2 {b['t2']:.4f} s, theta_r {b['theta_r']:.3f} rad, "
+              f"t1 - impact {1e3 * b['t1_minus_impact']:+.1f} ms; {run['failed']} failed")
+
+
+def _load(path: Path) -> dict:
+    """{(part, case, optimizer, seed): {"reward": array, "failed": array}} from the CSV."""
+    runs: dict = defaultdict(lambda: {"reward": [], "failed": []})
+    with open(path, newline="", encoding="utf-8") as handle:
+        for row in csv.DictReader(handle):
+            key = (row["part"], row["case"], row["optimizer"], int(row["seed"]))
+            runs[key]["reward"].append(float(row["reward"]))
+            runs[key]["failed"].append(row["failed"] == "true")
+    return {k: {n: np.array(v) for n, v in d.items()} for k, d in runs.items()}
+
+
+def _plot(out: Path) -> None:
+    runs = _load(out / "fig7_trials.csv")
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4), layout="constrained", sharey=False)
+    for ax, case in zip(axes, CASES, strict=True):
+        key = next(k for k in runs if k[0] == "convergence" and k[1] == case)
+        reward, failed = runs[key]["reward"], runs[key]["failed"]
+        trial = np.arange(reward.size)
+        ax.plot(trial[~failed], reward[~failed], ".", ms=3, alpha=0.6, color="tab:blue",
+                label="reward of trial")
+        if failed.any():
+            ax.plot(trial[failed], reward[failed], "x", ms=3, color="tab:red",
+                    label=f"failed ({int(failed.sum())}), r = 0")
+        ax.plot(trial, np.maximum.accumulate(reward), "k-", lw=1.5, label="best so far")
+        ok = reward[~failed]
+        ax.set_ylim(max(0.0, ok.min() - 0.03) if not failed.any() else -0.02,
+                    min(1.0, ok.max() + 0.02))
+        ax.set_title(f"{case} case (Kh = {'930' if case == 'compliant' else '6000'} N m/rad)")
+        ax.set_xlabel("trial [-]")
+        ax.set_ylabel(r"reward $r = e^{-0.001\,\tau^*}$ [-]")
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="lower right", fontsize=8)
+    fig.suptitle("Fig. 7: learning convergence of the landing reflex (RLPF)")
+    for suffix in ("png", "svg"):
+        atomic_savefig(fig, out / f"fig7_learning_convergence.{suffix}", dpi=150)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(7.5, 4.5), layout="constrained")
+    for method, color in zip(METHODS, ("k", "tab:orange", "tab:green", "tab:purple"),
+                             strict=True):
+        curves = [np.maximum.accumulate(d["reward"]) for k, d in sorted(runs.items())
+                  if k[0] == "comparison" and k[2] == method]
+        if not curves:
+            continue
+        curves = np.array(curves)
+        trial = np.arange(1, curves.shape[1] + 1)
+        ax.plot(trial, np.median(curves, axis=0), color=color, lw=1.6,
+                label=f"{METHOD_LABELS[method]} (median of {len(curves)})")
+        ax.fill_between(trial, curves.min(axis=0), curves.max(axis=0), color=color, alpha=0.15)
+    ax.set_xscale("log")
+    ax.set_xlabel("trial [-]")
+    ax.set_ylabel("best reward so far [-]")
+    ax.set_title("Fig. 7 (companion): RLPF vs baselines, rigid case, same budget\n"
+                 "median over seeds, band = min to max")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(loc="lower right", fontsize=8)
+    for suffix in ("png", "svg"):
+        atomic_savefig(fig, out / f"fig7_optimizer_comparison.{suffix}", dpi=150)
+    plt.close(fig)
+    print(f"wrote {out}/fig7_learning_convergence.png/.svg, fig7_optimizer_comparison.png/.svg")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--out", type=Path, default=Path("results/fig7"), help="output folder")
+    parser.add_argument("--quick", action="store_true",
+                        help="short mode: 40 trials per case, 1 seed x 20 trials per method")
+    parser.add_argument("--workers", type=int, default=None,
+                        help="worker processes (default: all cores)")
+    parser.add_argument("--weighting", choices=("raw", "sharpened"), default="raw",
+                        help="RLPF resampling weights (default raw, as in the paper)")
+    parser.add_argument("--replot", action="store_true",
+                        help="only remake the figures from --out/fig7_trials.csv")
+    args = parser.parse_args(argv)
+    if args.workers is not None and args.workers < 1:
+        parser.error(f"--workers must be >= 1, got {args.workers}")
+    if args.replot:
+        if not (args.out / "fig7_trials.csv").exists():
+            parser.error(f"--replot: {args.out / 'fig7_trials.csv'} does not exist")
+    else:
+        _simulate(args)
+    _plot(args.out)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,198 @@
+"""Figs. 8 and 9: landings of the compliant (Fig. 8) and rigid (Fig. 9) leg, with the best reflex
+learned by RLPF and, for contrast, without a reflex.
+
+Each figure has, for both runs: (a) the normalized reflex (the knee reference minus the initial
+90 deg, divided by its peak) over the normalized motor and link velocities (each divided by its
+largest magnitude), (b) the link torque tau and the motor torque N Kt i with the safe region
+(dashed: config.safety.link_torque_limit and N x motor_torque_limit), (c) the normal ground
+reaction force.  The impact (first touchdown) is marked.
+
+The reflexes are read from --reflex-dir (best_reflex_compliant.yaml, best_reflex_rigid.yaml,
+e.g. written by fig7_learning_convergence) or learned here with RLPF (500 trials; --quick: 24).
+The reflexes used are saved as YAML, the time series (NPZ) and metrics (JSON) before plotting.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+try:
+    import drake_hopleg  # noqa: F401
+except ModuleNotFoundError:  # run as `python studies/<this>.py` from an uninstalled checkout
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from drake_hopleg.case_studies import (  # noqa: E402
+    add_learning_arguments,
+    configured_case,
+    learning_trials,
+    maybe_executor,
+    metrics_dict,
+    obtain_reflex,
+)
+from drake_hopleg.config import CASES  # noqa: E402
+from drake_hopleg.drop import simulate_drop  # noqa: E402
+from drake_hopleg.fileio import atomic_save_npz, atomic_savefig, atomic_write_json  # noqa: E402
+
+FIGURE = {"compliant": 8, "rigid": 9}
+RUNS = ("best", "none")
+FIELDS = ("time", "reflex", "pulse", "motor_velocity", "knee_velocity", "knee_angle",
+          "link_torque", "motor_torque_reflected", "grf_normal", "grf_tangential")
+
+
+def simulate_case(case: str, config, reflex) -> dict:
+    """Runs the case with its best reflex and without; returns arrays and metrics."""
+    arrays, metrics = {}, {}
+    for run, params in (("best", reflex.as_tuple()), ("none", (0.0, 0.0, 0.0))):
+        result = simulate_drop(config, params)
+        series = result.series.as_dict()
+        for name in FIELDS:
+            arrays[f"{case}_{run}_{name}"] = series[name]
+        metrics[run] = metrics_dict(result.metrics)
+    return dict(arrays=arrays, metrics=metrics)
+
+
+def _normalized(x: np.ndarray) -> np.ndarray:
+    peak = float(np.max(np.abs(x))) if x.size else 0.0
+    return x / peak if peak > 0 else x
+
+
+def plot_case(case: str, data: dict, meta: dict, out: Path) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    info = meta["cases"][case]
+    fig, axes = plt.subplots(3, 2, figsize=(11, 8.5), sharex=True, sharey="row")
+    link_limit, motor_limit = info["link_torque_limit"], info["motor_torque_limit_at_link"]
+    for col, run in enumerate(RUNS):
+        t = data[f"{case}_{run}_time"]
+        impact = info["metrics"][run]["impact_time"]
+        lo, hi = impact - 0.06, min(t[-1], impact + 0.25)
+        ax_a, ax_b, ax_c = axes[:, col]
+        reflex = data[f"{case}_{run}_reflex"]
+        ax_a.plot(t, _normalized(reflex), "k-", lw=1.8, label="reflex θ_ref − 90° (norm.)")
+        ax_a.plot(t, _normalized(data[f"{case}_{run}_motor_velocity"]), "-", color="tab:green",
+                  label="motor velocity (norm.)")
+        ax_a.plot(t, _normalized(data[f"{case}_{run}_knee_velocity"]), "-", color="tab:blue",
+                  label="link velocity (norm.)")
+        ax_b.plot(t, data[f"{case}_{run}_link_torque"], color="tab:blue", label="link torque τ")
+        ax_b.plot(t, data[f"{case}_{run}_motor_torque_reflected"], color="tab:green",
+                  label="motor torque N Kt i")
+        for sign in (1, -1):
+            ax_b.axhline(sign * link_limit, color="tab:blue", ls="--", lw=1)
+            ax_b.axhline(sign * motor_limit, color="tab:green", ls="--", lw=1)
+        ax_c.plot(t, data[f"{case}_{run}_grf_normal"], color="tab:red", label="normal GRF F_z")
+        for ax in (ax_a, ax_b, ax_c):
+            ax.axvline(impact, color="k", ls=":", lw=1)
+            ax.grid(alpha=0.3)
+            ax.set_xlim(lo, hi)
+        m = info["metrics"][run]
+        if run == "best":
+            r = info["reflex"]
+            head = (f"best reflex: t1 = {1e3 * r['t1']:.0f} ms, t2 = {1e3 * r['t2']:.0f} ms, "
+                    f"θr = {r['theta_r']:.2f} rad")
+        else:
+            head = "no reflex"
+        ax_a.set_title(f"{head}\nτ* = {m['peak_link_torque']:.0f} N m, "
+                       f"peak GRF = {m['peak_grf']:.0f} N", fontsize=9)
+        ax_a.annotate("impact", (impact, 1.02), xytext=(3, 0), textcoords="offset points",
+                      fontsize=8)
+        ax_c.set_xlabel("time since release [s]")
+    axes[0, 0].set_ylabel("(a) normalized [-]")
+    axes[1, 0].set_ylabel("(b) torque at the knee [N m]")
+    axes[2, 0].set_ylabel("(c) ground reaction force [N]")
+    axes[0, 0].legend(fontsize=7, loc="lower left")
+    axes[1, 0].plot([], [], "k--", lw=1, label="safe region")
+    axes[1, 0].legend(fontsize=7, loc="lower left")
+    axes[2, 0].legend(fontsize=7)
+    fig.suptitle(f"Fig. {FIGURE[case]}: landing of the {case} leg "
+                 f"(Kh = {info['stiffness']:g} N m/rad, Kp = {info['kp']:g} N m/rad, "
+                 f"h = {info['drop_height']:g} m)")
+    fig.tight_layout()
+    stem = f"fig{FIGURE[case]}_{case}_landing"
+    paths = [out / f"{stem}.png", out / f"{stem}.svg"]
+    for path in paths:
+        atomic_savefig(fig, path, dpi=130)
+    plt.close(fig)
+    return paths
+
+
+def plot_all(out: Path) -> list[Path]:
+    """Remakes the figures from the saved NPZ and JSON."""
+    meta = json.loads((out / "landings.json").read_text(encoding="utf-8"))
+    with np.load(out / "landings.npz") as npz:
+        data = {k: npz[k] for k in npz.files}
+    paths = []
+    for case in meta["cases"]:
+        paths += plot_case(case, data, meta, out)
+    return paths
+
+
+def main(argv: Sequence[str] | None = None) -> dict[str, Path]:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--out", type=Path, default=Path("results/fig8_fig9"),
+                        help="output folder")
+    parser.add_argument("--quick", action="store_true",
+                        help="short mode: few RLPF trials, 0.35 s horizon (smoke test)")
+    parser.add_argument("--cases", nargs="+", choices=CASES, default=list(CASES))
+    parser.add_argument("--set", dest="overrides", action="append", default=[],
+                        metavar="FIELD=VALUE", help="config override for every case, e.g. "
+                        "safety.link_torque_limit=100 (repeatable)")
+    parser.add_argument("--plot-only", action="store_true",
+                        help="remake the figures from the saved data in --out")
+    add_learning_arguments(parser)
+    args = parser.parse_args(argv)
+    out = args.out
+    if args.plot_only:
+        return {p.name: p for p in plot_all(out)}
+    trials = learning_trials(args)
+    horizon = 0.35 if args.quick else None
+    arrays: dict[str, np.ndarray] = {}
+    meta: dict = dict(trials=trials, seed=args.seed, quick=bool(args.quick), cases={})
+    start = time.perf_counter()
+    executor = maybe_executor(args.workers)
+    try:
+        for case in args.cases:
+            config = configured_case(case, args.overrides, horizon=horizon)
+            reflex = obtain_reflex(case, config, reflex_dir=args.reflex_dir, trials=trials,
+                                   seed=args.seed, out_dir=out, executor=executor,
+                                   weighting=args.weighting)
+            result = simulate_case(case, config, reflex)
+            arrays.update(result["arrays"])
+            meta["cases"][case] = dict(
+                reflex=reflex.to_dict(), metrics=result["metrics"],
+                stiffness=config.transmission.stiffness,
+                kp=config.controller.position_stiffness, kd=config.controller.position_damping,
+                drop_height=config.scenario.drop_height,
+                link_torque_limit=config.safety.link_torque_limit,
+                motor_torque_limit_at_link=(config.safety.motor_torque_limit
+                                            * config.transmission.gear_ratio))
+            m = result["metrics"]
+            print(f"{case}: reflex t1 = {reflex.t1:.4f} s, t2 = {reflex.t2:.4f} s, "
+                  f"theta_r = {reflex.theta_r:.3f} rad ({reflex.source}); tau* "
+                  f"{m['none']['peak_link_torque']:.1f} -> {m['best']['peak_link_torque']:.1f} "
+                  f"N m, peak GRF {m['none']['peak_grf']:.0f} -> {m['best']['peak_grf']:.0f} N")
+    finally:
+        if executor is not None:
+            executor.shutdown()
+    meta["elapsed_s"] = time.perf_counter() - start
+    paths = dict(npz=out / "landings.npz", json=out / "landings.json")
+    atomic_save_npz(paths["npz"], **arrays)
+    atomic_write_json(paths["json"], meta)
+    for path in plot_all(out):
+        paths[path.name] = path
+    for name, path in paths.items():
+        print(f"wrote {name}: {path}")
+    return paths
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,210 @@
+"""Impact detection in a 0.1 m drop (the Fig. 10 analogue, Sec. VI): a fast foot contact sensor
+vs the knee torque sensor.
+
+Sensors (read from the drop's 1 kHz log): the fast contact sensor stands in for the paper's
+44 kHz microphone; it is an ideal foot force switch (F_z > --contact-threshold) sampled at 1 kHz
+plus --contact-latency (1 ms).  The knee torque sensor is the torsion-bar deflection torque
+K_h (theta_m / N - q) sampled at 1 kHz, firing when it departs from its value at release by more
+than --torque-threshold (no filtering, no latency).  Reported: the time from release to the true
+touchdown, to each detection, the lead of the contact sensor (paper: 25 ms), the free-fall
+prediction sqrt(2 h / g) (paper: 143 ms; the experiment saw 125 ms), a threshold sweep, and the
+same detections by the simulator's in-loop detector (ReflexGenerator with trigger "contact" /
+"torque").  A softer ground (--pad-stiffness, damping scaled to keep the damping ratio) stands in
+for the experiment's rubber pad.  Data (NPZ, JSON, CSV) first, then the figure (PNG, SVG).
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import csv
+import io
+import json
+import math
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+try:
+    import drake_hopleg  # noqa: F401
+except ModuleNotFoundError:  # run as `python studies/<this>.py` from an uninstalled checkout
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from drake_hopleg.case_studies import (  # noqa: E402
+    PAPER_DETECTION_LEAD,
+    PAPER_EXPERIMENT_IMPACT,
+    configured_case,
+    detect_impact,
+    free_fall_time,
+)
+from drake_hopleg.config import CASES  # noqa: E402
+from drake_hopleg.drop import predicted_touchdown_time, simulate_drop  # noqa: E402
+from drake_hopleg.fileio import (  # noqa: E402
+    atomic_save_npz,
+    atomic_savefig,
+    atomic_write_json,
+    atomic_write_text,
+)
+
+STEM = "impact_detection"
+
+
+def in_loop_detection(config, trigger: str, latency: float) -> float:
+    """Detection time [s since release] of the simulator's own detector (ReflexGenerator)."""
+    probe = copy.deepcopy(config)
+    probe.reflex.trigger = trigger
+    probe.reflex.detection_latency = latency
+    series = simulate_drop(probe, (0.0, 0.0, 0.0)).series
+    detected = series.detection_time[series.detection_time >= 0.0]
+    return float(detected[0]) if detected.size else math.nan
+
+
+def run_ground(label: str, config, args) -> tuple[dict, dict]:
+    result = simulate_drop(config, (0.0, 0.0, 0.0))
+    det = detect_impact(result, contact_threshold=args.contact_threshold,
+                        torque_threshold=args.torque_threshold,
+                        contact_latency=args.contact_latency, torque_latency=0.0)
+    sweep = []
+    for threshold in args.sweep:
+        d = detect_impact(result, contact_threshold=args.contact_threshold,
+                          torque_threshold=threshold, contact_latency=args.contact_latency)
+        sweep.append(dict(ground=label, torque_threshold=threshold,
+                          torque_detection=d.torque_detection, lead=d.lead))
+    info = dict(label=label, ground_stiffness=config.ground.stiffness,
+                ground_damping=config.ground.damping, **det.as_dict(),
+                in_loop_contact=in_loop_detection(config, "contact", args.contact_latency),
+                in_loop_torque=in_loop_detection(config, "torque", 0.0),
+                peak_grf=result.metrics.peak_grf, sweep=sweep)
+    s = result.series
+    arrays = {f"{label}_{name}": getattr(s, name) for name in
+              ("time", "knee_velocity", "deflection_torque", "link_torque", "grf_normal")}
+    return info, arrays
+
+
+def plot(meta: dict, data: dict, out: Path) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    grounds = meta["grounds"]
+    fig, axes = plt.subplots(len(grounds), 1, figsize=(8, 3.4 * len(grounds)), squeeze=False)
+    for ax, info in zip(axes[:, 0], grounds, strict=True):
+        label = info["label"]
+        t = 1e3 * data[f"{label}_time"]
+        vel, tau = data[f"{label}_knee_velocity"], data[f"{label}_deflection_torque"]
+        grf = data[f"{label}_grf_normal"]
+        def norm(x):
+            peak = np.max(np.abs(x))
+            return x / peak if peak > 0 else x
+        ax.plot(t, norm(vel), color="tab:blue", label="knee link velocity (norm.)")
+        ax.plot(t, norm(tau), color="tab:green", label="knee torque sensor (norm.)")
+        ax.plot(t, norm(grf), color="0.6", lw=0.8, label="foot force F_z (norm.)")
+        ax.plot([0.0], [0.0], "kD", ms=7, label="release")
+        ax.plot([1e3 * info["contact_detection"]], [0.0], "rD", ms=7,
+                label=f"contact sensor {1e3 * info['contact_detection']:.0f} ms")
+        ax.plot([1e3 * info["torque_detection"]], [0.0], "D", color="tab:green", ms=7,
+                mec="k", label=f"torque sensor {1e3 * info['torque_detection']:.0f} ms")
+        ax.axvline(1e3 * info["free_fall_prediction"], color="k", ls="--", lw=1,
+                   label=f"free fall √(2h/g) {1e3 * info['free_fall_prediction']:.0f} ms")
+        ax.axvline(1e3 * PAPER_EXPERIMENT_IMPACT, color="tab:red", ls=":", lw=1,
+                   label="experiment's impact 125 ms")
+        ax.set_xlim(-5, 1e3 * info["impact_time"] + 60)
+        ax.set_xlabel("time since release [ms]")
+        ax.set_ylabel("normalized [-]")
+        ax.set_title(f"ground K = {info['ground_stiffness']:g} N/m: lead of the contact sensor "
+                     f"{1e3 * info['lead']:.0f} ms (paper: 25 ms)", fontsize=9)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="upper left")
+    fig.suptitle(f"Fig. 10 analogue: impact detection, {meta['drop_height']:g} m drop "
+                 f"({meta['case']} leg)")
+    fig.tight_layout()
+    paths = [out / f"{STEM}.png", out / f"{STEM}.svg"]
+    for path in paths:
+        atomic_savefig(fig, path, dpi=130)
+    plt.close(fig)
+    return paths
+
+
+def main(argv: Sequence[str] | None = None) -> dict[str, Path]:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--out", type=Path, default=Path("results/impact_detection"),
+                        help="output folder")
+    parser.add_argument("--quick", action="store_true",
+                        help="short mode: stiff ground only, short horizon (smoke test)")
+    parser.add_argument("--case", choices=CASES, default="compliant")
+    parser.add_argument("--drop-height", type=float, default=0.1, help="[m] (paper: 0.1)")
+    parser.add_argument("--contact-threshold", type=float, default=20.0, help="[N]")
+    parser.add_argument("--contact-latency", type=float, default=0.001, help="[s]")
+    parser.add_argument("--torque-threshold", type=float, default=10.0, help="[N m]")
+    parser.add_argument("--sweep", type=float, nargs="+", default=[2.0, 5.0, 10.0, 20.0, 50.0],
+                        help="torque thresholds of the sweep [N m]")
+    parser.add_argument("--pad-stiffness", type=float, default=5000.0,
+                        help="stiffness of the soft-pad ground [N/m] (0: skip; skipped in "
+                             "--quick)")
+    parser.add_argument("--plot-only", action="store_true",
+                        help="remake the figure from the saved data in --out")
+    args = parser.parse_args(argv)
+    out = args.out
+    if args.plot_only:
+        meta = json.loads((out / f"{STEM}.json").read_text(encoding="utf-8"))
+        with np.load(out / f"{STEM}.npz") as npz:
+            data = {k: npz[k] for k in npz.files}
+        return {p.name: p for p in plot(meta, data, out)}
+    start = time.perf_counter()
+    config = configured_case(args.case)
+    config.scenario.drop_height = args.drop_height
+    config.scenario.horizon = predicted_touchdown_time(config) + (0.08 if args.quick else 0.2)
+    grounds = [("ground", config)]
+    if args.pad_stiffness > 0 and not args.quick:
+        pad = copy.deepcopy(config)
+        ratio = math.sqrt(args.pad_stiffness / pad.ground.stiffness)
+        pad.ground.stiffness = args.pad_stiffness
+        pad.ground.damping *= ratio
+        grounds.append(("pad", pad))
+    meta: dict = dict(case=args.case, drop_height=args.drop_height,
+                      free_fall=free_fall_time(args.drop_height, config.scenario.gravity),
+                      paper_lead=PAPER_DETECTION_LEAD, paper_impact=PAPER_EXPERIMENT_IMPACT,
+                      sensor_note="both sensors read the 1 kHz log: the contact sensor is an "
+                                  "ideal foot force switch + latency, the torque sensor the "
+                                  "unfiltered deflection torque", grounds=[])
+    arrays: dict[str, np.ndarray] = {}
+    for label, ground_config in grounds:
+        info, data = run_ground(label, ground_config, args)
+        meta["grounds"].append(info)
+        arrays.update(data)
+    meta["elapsed_s"] = time.perf_counter() - start
+    paths = dict(npz=out / f"{STEM}.npz", json=out / f"{STEM}.json", csv=out / f"{STEM}.csv")
+    atomic_save_npz(paths["npz"], **arrays)
+    atomic_write_json(paths["json"], meta)
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(["ground", "ground_stiffness_N_per_m", "impact_ms", "free_fall_ms",
+                     "contact_detection_ms", "torque_detection_ms", "lead_ms",
+                     "in_loop_contact_ms", "in_loop_torque_ms", "peak_grf_N"])
+    for g in meta["grounds"]:
+        writer.writerow([g["label"], g["ground_stiffness"]] + [
+            f"{1e3 * g[k]:.1f}" for k in ("impact_time", "free_fall_prediction",
+                                          "contact_detection", "torque_detection", "lead",
+                                          "in_loop_contact", "in_loop_torque")]
+            + [f"{g['peak_grf']:.0f}"])
+    writer.writerow([])
+    writer.writerow(["ground", "torque_threshold_Nm", "torque_detection_ms", "lead_ms"])
+    for g in meta["grounds"]:
+        for s in g["sweep"]:
+            writer.writerow([s["ground"], s["torque_threshold"],
+                             f"{1e3 * s['torque_detection']:.1f}", f"{1e3 * s['lead'] + 0.0:.1f}"])
+    atomic_write_text(paths["csv"], buffer.getvalue())
+    png, svg = plot(meta, arrays, out)
+    paths.update(png=png, svg=svg)
+    print(buffer.getvalue(), end="")
+    for name, path in paths.items():
+        print(f"wrote {name}: {path}")
+    return paths
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,174 @@
+"""Prediction robustness (beyond the paper): the learned timed reflex when the impact comes
+earlier or later than during learning, and a reflex triggered by the detected impact instead.
+
+The paper's reflex is timed from release, so it relies on predicting the touchdown from the drop
+height (t = sqrt(2 h / g); a +/-0.01 m height error moves a 0.1 m drop's impact by about 7 ms).
+For each case the best timed reflex is learned at the nominal 0.2 m drop (RLPF, 500 trials;
+--quick: 24; or read from --reflex-dir), then the impact is shifted by Delta = +/-7 and
++/-20 ms by changing the drop height to the one whose simulated touchdown comes at
+t_impact + Delta (h ~ g (t_impact + Delta)^2 / 2), keeping t1, t2 since release.  Compared at
+every height: no reflex; the timed reflex; the same reflex re-timed from the detected impact
+(trigger "contact": foot force > reflex.contact_force_threshold at a 1 kHz control sample plus
+--detection-latency; t1, t2 relative to the nominal impact, t1 clipped at 0); and the best
+contact-triggered reflex learned at the nominal height.  Saves robustness.csv / .json, then the
+figure (PNG, SVG).
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import csv
+import io
+import json
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+try:
+    import drake_hopleg  # noqa: F401
+except ModuleNotFoundError:  # run as `python studies/<this>.py` from an uninstalled checkout
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from drake_hopleg.case_studies import (  # noqa: E402
+    add_learning_arguments,
+    configured_case,
+    drop_height_for_impact_time,
+    learning_trials,
+    maybe_executor,
+    obtain_reflex,
+)
+from drake_hopleg.config import CASES  # noqa: E402
+from drake_hopleg.drop import predicted_touchdown_time, simulate_drop  # noqa: E402
+from drake_hopleg.fileio import atomic_savefig, atomic_write_json, atomic_write_text  # noqa: E402
+
+STEM = "prediction_robustness"
+RUNS = ("no_reflex", "timed", "retimed_contact", "learned_contact")
+LABELS = {"no_reflex": "no reflex", "timed": "learned timed reflex (since release)",
+          "retimed_contact": "same reflex, triggered by detected contact",
+          "learned_contact": "best contact-triggered reflex"}
+
+
+def robustness_rows(case: str, config, timed, contact, shifts_ms: Sequence[float]) -> list[dict]:
+    """Peak link torque of every run at every impact shift."""
+    nominal = predicted_touchdown_time(config)
+    t1_rel = max(0.0, timed.t1 - nominal)
+    t2_rel = max(t1_rel, timed.t2 - nominal)
+    rows = []
+    for shift_ms in shifts_ms:
+        target = nominal + 1e-3 * shift_ms
+        shifted = copy.deepcopy(config)
+        shifted.scenario.drop_height = drop_height_for_impact_time(config, target)
+        triggered = copy.deepcopy(shifted)
+        triggered.reflex.trigger = "contact"
+        runs = dict(
+            no_reflex=simulate_drop(shifted, (0.0, 0.0, 0.0)),
+            timed=simulate_drop(shifted, timed.as_tuple()),
+            retimed_contact=simulate_drop(triggered, (t1_rel, t2_rel, timed.theta_r)),
+            learned_contact=simulate_drop(triggered, contact.as_tuple()))
+        row = dict(case=case, shift_ms=float(shift_ms), drop_height=shifted.scenario.drop_height,
+                   impact_time=runs["no_reflex"].metrics.impact_time)
+        for name, result in runs.items():
+            row[f"tau_{name}"] = result.metrics.peak_link_torque
+            row[f"failed_{name}"] = bool(result.metrics.failed)
+        rows.append(row)
+    return rows
+
+
+def plot(data: dict, out: Path) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    cases = list(data["cases"])
+    fig, axes = plt.subplots(1, len(cases), figsize=(5.5 * len(cases), 4.2), squeeze=False)
+    styles = dict(no_reflex="k:o", timed="-o", retimed_contact="--s", learned_contact="-.^")
+    for ax, case in zip(axes[0], cases, strict=True):
+        rows = [r for r in data["rows"] if r["case"] == case]
+        shifts = [r["shift_ms"] for r in rows]
+        for run in RUNS:
+            ax.plot(shifts, [r[f"tau_{run}"] for r in rows], styles[run], label=LABELS[run])
+        ax.axhline(data["cases"][case]["link_torque_limit"], color="tab:red", ls="--", lw=1,
+                   label="link torque limit")
+        ax.set_xlabel("impact shift vs learning Δ [ms] (drop height changed)")
+        ax.set_ylabel("peak link torque τ* [N m]")
+        ax.set_title(f"{case} (learned at h = {data['cases'][case]['drop_height']:g} m)")
+        ax.grid(alpha=0.3)
+    axes[0, 0].legend(fontsize=7)
+    fig.suptitle("Prediction robustness (beyond the paper; cf. Sec. V, ±0.01 m ⇒ ±7 ms)")
+    fig.tight_layout()
+    paths = [out / f"{STEM}.png", out / f"{STEM}.svg"]
+    for path in paths:
+        atomic_savefig(fig, path, dpi=130)
+    plt.close(fig)
+    return paths
+
+
+def main(argv: Sequence[str] | None = None) -> dict[str, Path]:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--out", type=Path, default=Path("results/prediction_robustness"),
+                        help="output folder")
+    parser.add_argument("--quick", action="store_true",
+                        help="short mode: few RLPF trials, 0.35 s horizon, shifts -7, 0, 7 ms")
+    parser.add_argument("--cases", nargs="+", choices=CASES, default=list(CASES))
+    parser.add_argument("--shifts-ms", type=float, nargs="+", default=None,
+                        help="impact shifts [ms] (default -20 -7 0 7 20)")
+    parser.add_argument("--detection-latency", type=float, default=0.001,
+                        help="latency of the contact detection [s] (default 0.001)")
+    parser.add_argument("--plot-only", action="store_true",
+                        help="remake the figure from the saved JSON in --out")
+    add_learning_arguments(parser)
+    args = parser.parse_args(argv)
+    out = args.out
+    if args.plot_only:
+        data = json.loads((out / f"{STEM}.json").read_text(encoding="utf-8"))
+        return {p.name: p for p in plot(data, out)}
+    shifts = args.shifts_ms or ([-7.0, 0.0, 7.0] if args.quick else [-20.0, -7.0, 0.0, 7.0, 20.0])
+    trials = learning_trials(args)
+    horizon = 0.35 if args.quick else None
+    start = time.perf_counter()
+    data: dict = dict(shifts_ms=shifts, trials=trials, seed=args.seed, quick=bool(args.quick),
+                      detection_latency=args.detection_latency, cases={}, rows=[])
+    executor = maybe_executor(args.workers)
+    try:
+        for case in args.cases:
+            config = configured_case(case, (), horizon=horizon)
+            config.reflex.detection_latency = args.detection_latency
+            timed = obtain_reflex(case, config, reflex_dir=args.reflex_dir, trials=trials,
+                                  seed=args.seed, out_dir=out, executor=executor,
+                                  weighting=args.weighting)
+            triggered = copy.deepcopy(config)
+            triggered.reflex.trigger = "contact"
+            contact = obtain_reflex(case, triggered, reflex_dir=args.reflex_dir, trials=trials,
+                                    seed=args.seed, out_dir=out, executor=executor,
+                                    weighting=args.weighting)
+            data["cases"][case] = dict(timed=timed.to_dict(), contact=contact.to_dict(),
+                                       drop_height=config.scenario.drop_height,
+                                       nominal_impact=predicted_touchdown_time(config),
+                                       link_torque_limit=config.safety.link_torque_limit)
+            data["rows"] += robustness_rows(case, config, timed, contact, shifts)
+    finally:
+        if executor is not None:
+            executor.shutdown()
+    data["elapsed_s"] = time.perf_counter() - start
+    paths = dict(json=out / f"{STEM}.json", csv=out / f"{STEM}.csv")
+    atomic_write_json(paths["json"], data)
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=list(data["rows"][0]), lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(data["rows"])
+    atomic_write_text(paths["csv"], buffer.getvalue())
+    png, svg = plot(data, out)
+    paths.update(png=png, svg=svg)
+    for row in data["rows"]:
+        print(f"{row['case']:9s} shift {row['shift_ms']:+5.0f} ms h = {row['drop_height']:.4f} m: "
+              + ", ".join(f"{run} {row[f'tau_{run}']:.1f}" for run in RUNS))
+    for name, path in paths.items():
+        print(f"wrote {name}: {path}")
+    return paths
+
+
+if __name__ == "__main__":
+    main()

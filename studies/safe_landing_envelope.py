@@ -1,0 +1,191 @@
+"""Can active impedance protect robots from landing impact?  The safe-landing envelope.
+
+Runs (or, with --plot-only, loads) the envelope sweep of `drake_hopleg.envelope`: the largest
+drop height [m] that keeps the gearbox (peak link torque < 123 N m) and the motor within their
+limits, for each transmission stiffness Kh, active impedance (Kp, Kd) and reflex strategy.
+Saves the raw tables first (OUT/envelope.csv, OUT/layers.csv: what each protection layer adds,
+passive only -> + active impedance -> + reflex, in cm), then plots from them:
+
+- OUT/envelope_heatmaps.{png,svg}: safe height over (Kh x impedance), one panel per strategy;
+- OUT/envelope_vs_kh.{png,svg}: safe height vs Kh, one curve per strategy and impedance.
+
+    python studies/safe_landing_envelope.py [--quick] [--out DIR] [--workers N | --scheduler A]
+                                            [--plot-only] [sweep options of `hopleg sweep`]
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import sys
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from drake_hopleg.envelope import (  # noqa: E402
+    IMPEDANCE_NAMES,
+    LAYER_COLUMNS,
+    STRATEGIES,
+    TABLE_COLUMNS,
+    add_sweep_arguments,
+    envelope_table,
+    format_table,
+    layer_table,
+    run_from_args,
+    write_table_csv,
+)
+from drake_hopleg.fileio import atomic_savefig  # noqa: E402
+
+TITLE = "Can active impedance protect robots from landing impact?"
+
+
+def read_table(path: Path) -> list[dict[str, Any]]:
+    """Reads OUT/envelope.csv back into rows (numbers as float, empty cells as None)."""
+    rows = []
+    with path.open(encoding="utf-8", newline="") as handle:
+        for raw in csv.DictReader(handle):
+            row: dict[str, Any] = {}
+            for key, text in raw.items():
+                if text == "":
+                    row[key] = None
+                elif text in ("true", "false"):
+                    row[key] = text == "true"
+                else:
+                    try:
+                        row[key] = float(text)
+                    except ValueError:
+                        row[key] = text
+            rows.append(row)
+    return rows
+
+
+def _height_cm(row: Mapping[str, Any]) -> float:
+    value = row.get("safe_height_m")
+    return 0.0 if value is None else 100.0 * float(value)
+
+
+def _impedance_label(kp: float, kd: float) -> str:
+    name = IMPEDANCE_NAMES.get((kp, kd))
+    return f"Kp={kp:g}, Kd={kd:g}" + (f"\n{name}" if name else "")
+
+
+def plot_heatmaps(rows: Sequence[Mapping[str, Any]], out: Path) -> None:
+    """Safe height [cm] over (Kh x impedance), one panel per strategy; hatched = unstable."""
+    kh = sorted({r["kh"] for r in rows})
+    impedances = sorted({(r["kp"], r["kd"]) for r in rows})
+    strategies = [s for s in STRATEGIES if any(r["strategy"] == s for r in rows)]
+    vmax = max((_height_cm(r) for r in rows), default=1.0) or 1.0
+    fig, axes = plt.subplots(1, len(strategies), figsize=(4.2 * len(strategies) + 1.2, 3.8),
+                             squeeze=False, sharey=True)
+    image = None
+    for ax, strategy in zip(axes[0], strategies, strict=True):
+        grid = np.full((len(impedances), len(kh)), np.nan)
+        for r in rows:
+            if r["strategy"] == strategy:
+                grid[impedances.index((r["kp"], r["kd"])), kh.index(r["kh"])] = _height_cm(r)
+        image = ax.imshow(grid, origin="lower", aspect="auto", cmap="viridis", vmin=0.0,
+                          vmax=vmax)
+        for r in rows:
+            if r["strategy"] != strategy:
+                continue
+            i, j = impedances.index((r["kp"], r["kd"])), kh.index(r["kh"])
+            text = "0" if r["safe_height_m"] is None else f"{_height_cm(r):.1f}"
+            if r.get("stable") is False:
+                text += "\nunstable"
+                ax.add_patch(plt.Rectangle((j - 0.5, i - 0.5), 1, 1, fill=False, hatch="//",
+                                           edgecolor="white", linewidth=0))
+            ax.text(j, i, text, ha="center", va="center", fontsize=7,
+                    color="white" if _height_cm(r) < 0.6 * vmax else "black")
+        ax.set_xticks(range(len(kh)), [f"{k:g}" for k in kh], rotation=45)
+        ax.set_yticks(range(len(impedances)), [_impedance_label(*imp) for imp in impedances],
+                      fontsize=7)
+        ax.set_xlabel("transmission stiffness Kh [N m/rad]")
+        ax.set_title(f"reflex: {strategy}")
+    fig.colorbar(image, ax=axes[0].tolist(), label="safe drop height [cm]")
+    fig.suptitle(f"{TITLE}\nsafe-landing envelope (peak link torque < 123 N m)", fontsize=10)
+    for suffix in ("png", "svg"):
+        atomic_savefig(fig, out / f"envelope_heatmaps.{suffix}", dpi=150, bbox_inches="tight")
+    plt.close(fig)
+
+
+def plot_vs_kh(rows: Sequence[Mapping[str, Any]], out: Path) -> None:
+    """Safe height [cm] vs Kh: colour = strategy, line style = impedance; open = unstable."""
+    impedances = sorted({(r["kp"], r["kd"]) for r in rows})
+    styles = ["-", "--", ":", "-."]
+    colours = {"none": "tab:grey", "learned": "tab:blue", "detected": "tab:orange"}
+    fig, ax = plt.subplots(figsize=(7.5, 4.8))
+    for s_index, strategy in enumerate(STRATEGIES):
+        for i_index, (kp, kd) in enumerate(impedances):
+            sel = sorted((r for r in rows if r["strategy"] == strategy
+                          and (r["kp"], r["kd"]) == (kp, kd)), key=lambda r: r["kh"])
+            if not sel:
+                continue
+            x = np.array([r["kh"] for r in sel])
+            y = np.array([_height_cm(r) for r in sel])
+            stable = np.array([r.get("stable") is not False for r in sel])
+            name = IMPEDANCE_NAMES.get((kp, kd), f"{kp:g}:{kd:g}")
+            line, = ax.plot(x, y, styles[i_index % len(styles)], color=colours[strategy],
+                            label=f"{strategy}, {name} ({kp:g}:{kd:g})", marker="o",
+                            markevery=[bool(v) for v in stable], markersize=4,
+                            zorder=2 + s_index)
+            if (~stable).any():
+                ax.plot(x[~stable], y[~stable], "o", markerfacecolor="none",
+                        color=line.get_color(), markersize=6)
+    for k in (930.0, 6000.0):
+        ax.axvline(k, color="k", linewidth=0.5, alpha=0.4)
+    ax.set_xscale("log")
+    ax.set_xlabel("transmission stiffness Kh [N m/rad] (lines: the paper's 930 and 6000)")
+    ax.set_ylabel("safe drop height [cm]")
+    ax.set_title(f"{TITLE}\nsafe height vs transmission stiffness (open marker: does not "
+                 "settle)", fontsize=10)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=7, ncol=1, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    for suffix in ("png", "svg"):
+        atomic_savefig(fig, out / f"envelope_vs_kh.{suffix}", dpi=150, bbox_inches="tight")
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_sweep_arguments(parser)
+    parser.add_argument("--plot-only", action="store_true",
+                        help="replot from OUT/envelope.csv without running the sweep")
+    args = parser.parse_args(argv)
+    out: Path = args.out
+    table_path = out / "envelope.csv"
+    if args.plot_only:
+        if not table_path.exists():
+            print(f"{table_path} does not exist; run without --plot-only first", file=sys.stderr)
+            return 2
+        rows = read_table(table_path)
+    else:
+        result = run_from_args(args)
+        rows = envelope_table(result.records)
+        write_table_csv(table_path, rows, TABLE_COLUMNS)
+        print(f"sweep: {len(result.computed)} points computed, {len(result.loaded)} loaded, "
+              f"{result.elapsed_s:.1f} s")
+    layers = layer_table(rows)
+    write_table_csv(out / "layers.csv", layers, LAYER_COLUMNS)
+    print(format_table(rows, ("kh", "kp", "kd", "strategy", "safe_height_m", "stable",
+                              "binding")))
+    print("\nwhat each layer adds (heights in m, gains in cm):")
+    print(format_table(layers, LAYER_COLUMNS))
+    plot_heatmaps(rows, out)
+    plot_vs_kh(rows, out)
+    finite = [r for r in rows if r["safe_height_m"] is not None and math.isfinite(
+        r["safe_height_m"])]
+    print(f"\nfigures in {out} ({len(finite)} of {len(rows)} points with a safe height)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

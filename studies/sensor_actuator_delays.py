@@ -1,0 +1,213 @@
+"""Sensor and actuator delays (announced in the paper's introduction, never shown): peak link
+torque vs a sensing delay and vs an actuation delay of 0-20 ms, compliant vs rigid.
+
+The reflex is FIXED: the best timed reflex learned at zero delay (RLPF, 500 trials; --quick:
+24; or read from --reflex-dir) is replayed at every delay, next to the leg without a reflex.
+With --relearn-ms (default in full mode: 10 20; none in --quick) the reflex is also re-learned
+at those delays (--relearn-trials each) to show what adaptation recovers.  The sensing delay
+holds back every measurement the impedance controller uses (knee angle and velocity, deflection
+torque); the actuation delay holds back the motor voltage; both in whole 1 kHz periods, with one
+diagram whose delay buffers are --max-delay long (controller.max_delay).  A trial whose loop
+goes unstable is marked failed (reason in the table).  Saves delays.csv / .json, then the
+figure (PNG, SVG).
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import csv
+import io
+import json
+import math
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+try:
+    import drake_hopleg  # noqa: F401
+except ModuleNotFoundError:  # run as `python studies/<this>.py` from an uninstalled checkout
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from drake_hopleg.case_studies import (  # noqa: E402
+    add_learning_arguments,
+    configured_case,
+    learn_best_reflex,
+    learning_trials,
+    maybe_executor,
+    obtain_reflex,
+    save_reflex_yaml,
+)
+from drake_hopleg.config import CASES  # noqa: E402
+from drake_hopleg.drop import simulate_drop  # noqa: E402
+from drake_hopleg.fileio import atomic_savefig, atomic_write_json, atomic_write_text  # noqa: E402
+
+STEM = "sensor_actuator_delays"
+KINDS = {"sensing": "sensor_delay", "actuation": "actuation_delay"}
+
+
+def delayed(config, kind: str, delay_ms: float):
+    probe = copy.deepcopy(config)
+    setattr(probe.controller, KINDS[kind], round(delay_ms) * 1e-3)
+    return probe
+
+
+def sensing_vs_actuation(rows: Sequence[dict]) -> float:
+    """Largest |tau*(sensing delay d) - tau*(actuation delay d)| over cases and delays [N m]."""
+    by_key = {(r["case"], r["kind"], r["delay_ms"]): r for r in rows}
+    diffs = [abs(r["tau_fixed"] - by_key[(r["case"], "actuation", r["delay_ms"])]["tau_fixed"])
+             for r in rows if r["kind"] == "sensing"
+             and (r["case"], "actuation", r["delay_ms"]) in by_key]
+    return max(diffs) if diffs else math.nan
+
+
+def plot(data: dict, out: Path) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.3), sharey=True)
+    colors = {"compliant": "tab:blue", "rigid": "tab:orange"}
+    for ax, kind in zip(axes, KINDS, strict=True):
+        for case in data["cases"]:
+            rows = [r for r in data["rows"] if r["case"] == case and r["kind"] == kind]
+            d = [r["delay_ms"] for r in rows]
+            fixed = [math.nan if r["failed_fixed"] else r["tau_fixed"] for r in rows]
+            none = [math.nan if r["failed_none"] else r["tau_none"] for r in rows]
+            ax.plot(d, fixed, "-o", color=colors.get(case), label=f"{case}, fixed reflex")
+            ax.plot(d, none, ":s", color=colors.get(case), label=f"{case}, no reflex")
+            bad = [(r["delay_ms"], r["tau_fixed"]) for r in rows if r["failed_fixed"]]
+            if bad:
+                ax.plot(*zip(*bad, strict=True), "x", color="k", ms=9)
+            re = [(r["delay_ms"], r["tau_relearned"]) for r in rows
+                  if r["tau_relearned"] is not None and math.isfinite(r["tau_relearned"])]
+            if re:
+                ax.plot(*zip(*re, strict=True), "*", color=colors.get(case), ms=12,
+                        label=f"{case}, re-learned")
+        ax.axhline(data["link_torque_limit"], color="tab:red", ls="--", lw=1,
+                   label="link torque limit")
+        ax.set_xlabel(f"{kind} delay [ms]")
+        ax.set_title(f"{kind} delay")
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("peak link torque τ* [N m]")
+    axes[0].legend(fontsize=7)
+    fig.suptitle("Sensor and actuator delays (beyond the paper; reflex learned at zero delay, "
+                 "fixed; x = failed trial)")
+    fig.tight_layout()
+    paths = [out / f"{STEM}.png", out / f"{STEM}.svg"]
+    for path in paths:
+        atomic_savefig(fig, path, dpi=130)
+    plt.close(fig)
+    return paths
+
+
+def main(argv: Sequence[str] | None = None) -> dict[str, Path]:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--out", type=Path, default=Path("results/delays"), help="output folder")
+    parser.add_argument("--quick", action="store_true",
+                        help="short mode: delays 0, 10, 20 ms, few trials, 0.35 s horizon")
+    parser.add_argument("--cases", nargs="+", choices=CASES, default=list(CASES))
+    parser.add_argument("--delays-ms", type=float, nargs="+", default=None,
+                        help="delays [ms, whole] (default 0 2 5 10 15 20)")
+    parser.add_argument("--max-delay", type=float, default=0.02,
+                        help="delay buffer length controller.max_delay [s] (default 0.02)")
+    parser.add_argument("--relearn-ms", type=float, nargs="*", default=None,
+                        help="delays at which the reflex is also re-learned [ms] (default "
+                             "10 20; --quick: none)")
+    parser.add_argument("--relearn-trials", type=int, default=150,
+                        help="RLPF trials per re-learning (default 150)")
+    parser.add_argument("--plot-only", action="store_true",
+                        help="remake the figure from the saved JSON in --out")
+    add_learning_arguments(parser)
+    args = parser.parse_args(argv)
+    out = args.out
+    if args.plot_only:
+        data = json.loads((out / f"{STEM}.json").read_text(encoding="utf-8"))
+        return {p.name: p for p in plot(data, out)}
+    delays = args.delays_ms or ([0.0, 10.0, 20.0] if args.quick else
+                                [0.0, 2.0, 5.0, 10.0, 15.0, 20.0])
+    if max(delays) * 1e-3 > args.max_delay + 1e-12:
+        parser.error(f"--delays-ms up to {max(delays)} ms exceed --max-delay {args.max_delay} s")
+    relearn = args.relearn_ms if args.relearn_ms is not None else ([] if args.quick
+                                                                    else [10.0, 20.0])
+    trials = learning_trials(args)
+    horizon = 0.35 if args.quick else None
+    start = time.perf_counter()
+    data: dict = dict(delays_ms=delays, relearn_ms=relearn, trials=trials, seed=args.seed,
+                      relearn_trials=args.relearn_trials, max_delay=args.max_delay,
+                      quick=bool(args.quick), reflex_policy="fixed: learned at zero delay",
+                      cases={}, rows=[])
+    executor = maybe_executor(args.workers)
+    try:
+        for case in args.cases:
+            config = configured_case(case, (), horizon=horizon)
+            config.controller.max_delay = args.max_delay
+            data["link_torque_limit"] = config.safety.link_torque_limit
+            reflex = obtain_reflex(case, config, reflex_dir=args.reflex_dir, trials=trials,
+                                   seed=args.seed, out_dir=out, executor=executor,
+                                   weighting=args.weighting)
+            data["cases"][case] = dict(reflex=reflex.to_dict())
+            for kind in KINDS:
+                for delay_ms in delays:
+                    probe = delayed(config, kind, delay_ms)
+                    fixed = simulate_drop(probe, reflex.as_tuple()).metrics
+                    none = simulate_drop(probe, (0.0, 0.0, 0.0)).metrics
+                    row = dict(case=case, kind=kind, delay_ms=float(delay_ms),
+                               tau_fixed=fixed.peak_link_torque, failed_fixed=fixed.failed,
+                               reason_fixed=fixed.reason, tau_none=none.peak_link_torque,
+                               failed_none=none.failed, reason_none=none.reason,
+                               tau_relearned=math.nan, relearned_t1=math.nan,
+                               relearned_t2=math.nan, relearned_theta_r=math.nan)
+                    if any(abs(delay_ms - r) < 1e-9 for r in relearn):
+                        learned = learn_best_reflex(probe, trials=args.relearn_trials,
+                                                    seed=args.seed, executor=executor,
+                                                    weighting=args.weighting)
+                        save_reflex_yaml(out / f"best_reflex_{case}_{kind}_{delay_ms:g}ms.yaml",
+                                         learned)
+                        row.update(tau_relearned=learned.tau_max, relearned_t1=learned.t1,
+                                   relearned_t2=learned.t2, relearned_theta_r=learned.theta_r)
+                    data["rows"].append(row)
+    finally:
+        if executor is not None:
+            executor.shutdown()
+    data["elapsed_s"] = time.perf_counter() - start
+    data["max_difference_sensing_vs_actuation"] = sensing_vs_actuation(data["rows"])
+    paths = dict(json=out / f"{STEM}.json", csv=out / f"{STEM}.csv", md=out / f"{STEM}.md")
+    atomic_write_json(paths["json"], json.loads(json.dumps(data).replace("NaN", "null")))
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=list(data["rows"][0]), lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(data["rows"])
+    atomic_write_text(paths["csv"], buffer.getvalue())
+    lines = ["# Peak link torque vs delay (reflex learned at zero delay, fixed)", "",
+             "| case | delay kind | delay [ms] | tau* fixed reflex [N m] | tau* no reflex [N m] "
+             "| tau* re-learned [N m] |", "|---|---|---|---|---|---|"]
+
+    def cell(value, failed=False):
+        if value is None or not math.isfinite(value):
+            return "-"
+        return f"{value:.1f}" + (" (failed)" if failed else "")
+
+    for r in data["rows"]:
+        lines.append(f"| {r['case']} | {r['kind']} | {r['delay_ms']:g} | "
+                     f"{cell(r['tau_fixed'], r['failed_fixed'])} | "
+                     f"{cell(r['tau_none'], r['failed_none'])} | {cell(r['tau_relearned'])} |")
+    lines += ["", f"Largest difference between a sensing and an actuation delay of the same "
+              f"length: {data['max_difference_sensing_vs_actuation']:.3g} N m.  The controller "
+              "buffers the reflex reference offset together with the measurements, so a sensing "
+              "delay also delays the reflex; for this linear loop the two delays then act "
+              "alike."]
+    atomic_write_text(paths["md"], "\n".join(lines) + "\n")
+    data = json.loads(paths["json"].read_text(encoding="utf-8"))
+    png, svg = plot(data, out)
+    paths.update(png=png, svg=svg)
+    print("\n".join(lines))
+    for name, path in paths.items():
+        print(f"wrote {name}: {path}")
+    return paths
+
+
+if __name__ == "__main__":
+    main()

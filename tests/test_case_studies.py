@@ -1,0 +1,278 @@
+"""Smoke and consistency tests of the case studies (Figs. 6, 8, 9, the claims table,
+prediction robustness, impact detection, delays) and their library helpers.
+
+Every study runs in its --quick mode with tiny budgets; most read fixed reflexes from a
+--reflex-dir so that only one test exercises the learning itself.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib.util
+import json
+import math
+import sys
+from pathlib import Path
+
+import pytest
+
+from drake_hopleg.case_studies import (
+    LearnedReflex,
+    apply_override,
+    claim_compliant_lower_torque,
+    claim_rigid_needs_prediction,
+    drop_height_for_impact_time,
+    free_fall_time,
+    impact_time_rows,
+    load_reflex_yaml,
+    reflex_file_name,
+    reflex_search_space,
+    save_reflex_yaml,
+)
+from drake_hopleg.config import ConfigError, make_case
+from drake_hopleg.drop import DropMetrics, predicted_touchdown_time
+
+STUDIES = Path(__file__).resolve().parents[1] / "studies"
+
+
+def _study(name: str):
+    spec = importlib.util.spec_from_file_location(f"study_{name}", STUDIES / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def _nontrivial(path: Path, min_bytes: int = 500) -> None:
+    assert path.exists(), path
+    assert path.stat().st_size > min_bytes, f"{path} is only {path.stat().st_size} bytes"
+
+
+@pytest.fixture
+def reflex_dir(tmp_path: Path) -> Path:
+    """Fixed reflexes for every file the studies look for (no learning needed)."""
+    folder = tmp_path / "reflexes"
+    fixed = {
+        reflex_file_name("compliant"): (0.20, 0.30, 0.30),
+        reflex_file_name("rigid"): (0.19, 0.26, 0.50),
+        reflex_file_name("compliant", "post_impact"): (0.205, 0.35, 0.40),
+        reflex_file_name("rigid", "post_impact"): (0.205, 0.35, 0.40),
+        reflex_file_name("compliant", trigger="contact"): (0.0, 0.12, 0.35),
+        reflex_file_name("rigid", trigger="contact"): (0.0, 0.12, 0.35),
+    }
+    for name, (t1, t2, theta_r) in fixed.items():
+        save_reflex_yaml(folder / name, LearnedReflex(t1=t1, t2=t2, theta_r=theta_r))
+    return folder
+
+
+# --- library helpers ------------------------------------------------------------------------
+
+
+def test_free_fall_time_matches_the_paper() -> None:
+    assert free_fall_time(0.1) == pytest.approx(0.1428, abs=1e-4)
+    assert free_fall_time(0.2) == pytest.approx(0.2019, abs=1e-4)
+    # The paper's +/-0.01 m example: sqrt(0.22/9.81) - sqrt(0.2/9.81) = 7 ms.
+    assert free_fall_time(0.11) - free_fall_time(0.1) == pytest.approx(0.00697, abs=1e-4)
+
+
+def test_drop_height_for_impact_time_inverts_the_prediction() -> None:
+    config = make_case("compliant")
+    nominal = predicted_touchdown_time(config)
+    for shift in (-0.02, -0.007, 0.0, 0.007, 0.02):
+        h = drop_height_for_impact_time(config, nominal + shift)
+        probe = make_case("compliant")
+        probe.scenario.drop_height = h
+        assert predicted_touchdown_time(probe) == pytest.approx(nominal + shift, abs=1e-8)
+        # close to the paper's h = g t^2 / 2 (the slider damping adds < 2 %)
+        assert h == pytest.approx(0.5 * 9.81 * (nominal + shift) ** 2, rel=0.02)
+
+
+def test_impact_time_rows_match_the_closed_form_and_follow_their_input() -> None:
+    config = make_case("compliant")
+    rows = {r.claim_id: r for r in impact_time_rows(config, heights=(0.1, 0.2))}
+    for h in (0.1, 0.2):
+        data = rows[f"impact_time_{h:g}m"].data
+        assert data["closed_form"] == pytest.approx(math.sqrt(2 * h / 9.81))
+        assert abs(data["simulated"] - data["closed_form"]) < 2e-3
+        assert rows[f"impact_time_{h:g}m"].verdict == "PASS"
+    shift = rows["height_error_0.1m"].data
+    assert shift["shift_up"] == pytest.approx(0.007, abs=1e-3)
+    # A different drop height is a different row, with a different simulated value.
+    other = impact_time_rows(config, heights=(0.15,))[0]
+    assert other.claim_id == "impact_time_0.15m"
+    assert other.data["simulated"] != pytest.approx(rows["impact_time_0.1m"].data["simulated"])
+    assert other.data["simulated"] == pytest.approx(math.sqrt(0.3 / 9.81), abs=2e-3)
+
+
+def _metrics(peak: float) -> DropMetrics:
+    return DropMetrics(impact_time=0.203, peak_grf=1100.0, peak_grf_100ms=1100.0,
+                       peak_link_torque=peak, peak_link_torque_time_after_impact=0.02,
+                       peak_motor_torque_reflected=300.0, peak_current=20.0,
+                       min_knee_angle=1.5, max_knee_angle=1.9, voltage_saturation_fraction=0.0,
+                       foot_slip=0.0, max_penetration=0.001, knee_at_limit=False,
+                       other_contact=False, reward=math.exp(-1e-3 * peak), failed=False,
+                       reason="")
+
+
+def test_claim_verdicts_are_computed_from_the_evidence() -> None:
+    from drake_hopleg.case_studies import CaseEvidence
+
+    reflex = LearnedReflex(0.19, 0.26, 0.5)
+
+    def evidence(name, none, best, post):
+        return CaseEvidence(name=name, config=make_case(name), no_reflex=_metrics(none),
+                            best=reflex, best_metrics=_metrics(best), post=reflex,
+                            post_metrics=_metrics(post), grf_peak_time_after_impact=0.0,
+                            predicted_impact=0.203)
+
+    compliant = evidence("compliant", 180.0, 100.0, 105.0)
+    rigid = evidence("rigid", 240.0, 190.0, 235.0)
+    row = claim_compliant_lower_torque(compliant, rigid)
+    assert row.verdict == "PASS" and "100.0" in row.value and "190.0" in row.value
+    swapped = claim_compliant_lower_torque(rigid, compliant)
+    assert swapped.verdict == "FAIL"
+    assert claim_rigid_needs_prediction(rigid).verdict == "PASS"
+    helped = dataclasses.replace(rigid, post_metrics=_metrics(200.0))
+    assert claim_rigid_needs_prediction(helped).verdict == "FAIL"
+    assert claim_rigid_needs_prediction(helped, significant=0.2).verdict == "PASS"
+    neither = dataclasses.replace(rigid, best_metrics=_metrics(235.0))
+    assert claim_rigid_needs_prediction(neither).verdict == "DIFFERS"
+
+
+def test_reflex_yaml_round_trip_and_formats(tmp_path: Path) -> None:
+    path = tmp_path / "r.yaml"
+    save_reflex_yaml(path, LearnedReflex(0.2, 0.31, 0.4, reward=0.9, trial=3))
+    assert load_reflex_yaml(path) == pytest.approx((0.2, 0.31, 0.4))
+    flat = tmp_path / "flat.yaml"
+    flat.write_text("t1: 0.1\nt2: 0.2\ntheta_r: 0.3\n", encoding="utf-8")
+    assert load_reflex_yaml(flat) == pytest.approx((0.1, 0.2, 0.3))
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("t1: 0.1\n", encoding="utf-8")
+    with pytest.raises(ConfigError):
+        load_reflex_yaml(bad)
+
+
+def test_overrides_and_restricted_spaces() -> None:
+    config = make_case("compliant")
+    apply_override(config, "transmission.stiffness=2000")
+    apply_override(config, "reflex.trigger=contact")
+    assert config.transmission.stiffness == 2000.0 and config.reflex.trigger == "contact"
+    with pytest.raises(ConfigError):
+        apply_override(config, "transmission.stiff=1")
+    with pytest.raises(ConfigError):
+        apply_override(config, "transmission.stiffness=soft")
+    timed = make_case("rigid")
+    impact = predicted_touchdown_time(timed)
+    post = reflex_search_space(timed, "post_impact").parameters[0]
+    pre = reflex_search_space(timed, "pre_impact").parameters[0]
+    assert post.lo == pytest.approx(impact) and pre.hi == pytest.approx(impact)
+
+
+# --- studies in their short mode ------------------------------------------------------------
+
+
+def test_fig6_study(tmp_path: Path) -> None:
+    paths = _study("fig6_reflex_examples").main(["--quick", "--out", str(tmp_path)])
+    for key in ("png", "svg", "csv", "npz", "json"):
+        _nontrivial(paths[key], 200)
+    lines = paths["csv"].read_text(encoding="utf-8").splitlines()
+    assert lines[0].count("ideal") == 3 and len(lines) > 100
+
+
+def test_fig8_fig9_study_learns_when_no_reflex_is_given(tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    paths = _study("fig8_fig9_landings").main(
+        ["--quick", "--out", str(out), "--cases", "compliant", "--trials", "3", "--workers", "1"])
+    _nontrivial(out / "fig8_compliant_landing.png", 5000)
+    _nontrivial(out / "fig8_compliant_landing.svg", 5000)
+    _nontrivial(paths["npz"])
+    t1, t2, theta_r = load_reflex_yaml(out / "best_reflex_compliant.yaml")
+    assert 0.0 <= t1 <= t2 and theta_r >= 0.0
+    _nontrivial(out / "trials_compliant.csv", 100)
+
+
+def test_fig8_fig9_study_with_given_reflexes(tmp_path: Path, reflex_dir: Path) -> None:
+    out = tmp_path / "out"
+    module = _study("fig8_fig9_landings")
+    module.main(["--quick", "--out", str(out), "--reflex-dir", str(reflex_dir)])
+    meta = json.loads((out / "landings.json").read_text(encoding="utf-8"))
+    assert set(meta["cases"]) == {"compliant", "rigid"}
+    assert meta["cases"]["compliant"]["reflex"]["t1"] == pytest.approx(0.20)
+    assert meta["cases"]["rigid"]["motor_torque_limit_at_link"] == pytest.approx(1.53 * 160)
+    for name in ("fig8_compliant_landing", "fig9_rigid_landing"):
+        _nontrivial(out / f"{name}.png", 5000)
+        (out / f"{name}.png").unlink()
+    module.main(["--out", str(out), "--plot-only"])  # figures remade from the saved data
+    _nontrivial(out / "fig9_rigid_landing.png", 5000)
+
+
+def test_claims_table_is_computed_from_the_simulations(tmp_path: Path,
+                                                        reflex_dir: Path) -> None:
+    module = _study("claims_table")
+    base = ["--quick", "--reflex-dir", str(reflex_dir)]
+    paths = module.main(base + ["--out", str(tmp_path / "a")])
+    for key in ("csv", "md", "json", "evidence"):
+        _nontrivial(paths[key])
+    rows = {r["claim_id"]: r for r in json.loads(paths["json"].read_text(encoding="utf-8"))}
+    for claim_id in ("compliant_lower_link_torque", "compliant_larger_grf",
+                     "compliant_peak_after_impact", "rigid_reflex_before_impact",
+                     "compliant_post_impact_reflex_helps", "rigid_needs_prediction",
+                     "impact_time_0.1m", "impact_time_0.2m", "height_error_0.1m",
+                     "peak_impact_force", "detection_lead"):
+        assert claim_id in rows
+        assert rows[claim_id]["verdict"] in ("PASS", "FAIL", "DIFFERS")
+    assert rows["impact_time_0.1m"]["verdict"] == "PASS"
+    assert rows["rigid_reflex_before_impact"]["verdict"] == "PASS"  # t1 = 0.19 < 0.203
+    # Make the rigid leg compliant: the comparison row must follow the simulations.
+    same = module.main(base + ["--out", str(tmp_path / "b"),
+                               "--set", "rigid.transmission.stiffness=930",
+                               "--set", "rigid.controller.position_stiffness=1000"])
+    changed = {r["claim_id"]: r for r in json.loads(same["json"].read_text(encoding="utf-8"))}
+    before, after = rows["compliant_lower_link_torque"], changed["compliant_lower_link_torque"]
+    assert after["value"] != before["value"]
+    assert after["data"]["rigid"] != pytest.approx(before["data"]["rigid"])
+    assert after["data"]["rigid_no_reflex"] == pytest.approx(after["data"]["compliant_no_reflex"])
+    assert "claims of dallali" in same["md"].read_text(encoding="utf-8").lower()
+
+
+def test_prediction_robustness_study(tmp_path: Path, reflex_dir: Path) -> None:
+    paths = _study("prediction_robustness").main(
+        ["--quick", "--out", str(tmp_path), "--reflex-dir", str(reflex_dir),
+         "--shifts-ms", "-7", "7"])
+    _nontrivial(paths["png"], 5000)
+    data = json.loads(paths["json"].read_text(encoding="utf-8"))
+    assert len(data["rows"]) == 4
+    for case in ("compliant", "rigid"):
+        rows = [r for r in data["rows"] if r["case"] == case]
+        nominal = data["cases"][case]["nominal_impact"]
+        for row in rows:  # the drop height moves the simulated impact by the requested shift
+            assert row["impact_time"] == pytest.approx(nominal + 1e-3 * row["shift_ms"], abs=1e-3)
+        assert rows[0]["drop_height"] < 0.2 < rows[1]["drop_height"]
+
+
+def test_impact_detection_study(tmp_path: Path) -> None:
+    paths = _study("impact_detection").main(["--quick", "--out", str(tmp_path)])
+    _nontrivial(paths["png"], 5000)
+    meta = json.loads(paths["json"].read_text(encoding="utf-8"))
+    g = meta["grounds"][0]
+    assert g["free_fall_prediction"] == pytest.approx(math.sqrt(0.2 / 9.81))
+    assert g["impact_time"] == pytest.approx(g["free_fall_prediction"], abs=2e-3)
+    assert g["impact_time"] <= g["contact_detection"] <= g["torque_detection"]
+    assert g["lead"] >= 0.0
+    assert g["in_loop_contact"] == pytest.approx(g["contact_detection"], abs=1e-9)
+    assert g["in_loop_torque"] == pytest.approx(g["torque_detection"], abs=1e-9)
+    leads = [s["lead"] for s in g["sweep"]]
+    assert leads == sorted(leads)  # a higher torque threshold detects later
+
+
+def test_sensor_actuator_delays_study(tmp_path: Path, reflex_dir: Path) -> None:
+    paths = _study("sensor_actuator_delays").main(
+        ["--quick", "--out", str(tmp_path), "--reflex-dir", str(reflex_dir),
+         "--delays-ms", "0", "10"])
+    _nontrivial(paths["png"], 5000)
+    data = json.loads(paths["json"].read_text(encoding="utf-8"))
+    assert len(data["rows"]) == 2 * 2 * 2
+    zero = [r for r in data["rows"] if r["delay_ms"] == 0.0]
+    for row in zero:  # zero delay in the delay-buffered diagram = the plain drop
+        assert math.isfinite(row["tau_fixed"]) and not row["failed_fixed"]
+    assert "fixed" in paths["md"].read_text(encoding="utf-8")

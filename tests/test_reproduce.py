@@ -1,0 +1,143 @@
+"""hopleg reproduce: stages run into the report, are cached, recomputed with --fresh, and bad
+options or failures never destroy earlier results."""
+
+from __future__ import annotations
+
+import json
+import re
+import time
+from pathlib import Path
+
+import pytest
+
+from drake_hopleg import reproduce
+from drake_hopleg.reproduce import STAGE_FILE, main, markdown_to_html
+
+SUBSET = "fig3,fig4,playback,diagram"  # stages that exist and are quick
+
+
+def _statuses(report: Path) -> dict[str, str]:
+    """{stage: status} from the stage table of report.md."""
+    rows = re.findall(r"^\| \[(\w+)\]\(#stage-\w+\) \| [^|]* \| ([\w ]+) \|", report.read_text(
+        encoding="utf-8"), flags=re.MULTILINE)
+    return dict(rows)
+
+
+def _run(*args: str) -> tuple[int, float]:
+    start = time.perf_counter()
+    code = main(["--quick", "--allow-missing", "--no-progress", *args])
+    return code, time.perf_counter() - start
+
+
+def test_run_cache_fresh_and_failures(tmp_path: Path, capsys):
+    out = tmp_path / "report"
+    code, first = _run("--out", str(out), "--stages", SUBSET, "--workers", "2")
+    assert code == 0, capsys.readouterr().err
+    report = out / "report.md"
+    text = report.read_text(encoding="utf-8")
+    assert text.startswith("# ") and "QUICK MODE" in text.splitlines()[0]
+    statuses = _statuses(report)
+    assert {name: statuses[name] for name in SUBSET.split(",")} == dict.fromkeys(
+        SUBSET.split(","), "ok")
+    assert statuses["fig7"] == "not run"
+
+    # Every linked file exists; figures, playbacks and the diagram are non-trivial.
+    links = re.findall(r"\]\(([^)#]+)\)", text)
+    assert links
+    for link in links:
+        assert (out / link).is_file(), link
+    assert (out / "fig3" / "fig3_stiffness_transmissibility.png").stat().st_size > 10_000
+    assert (out / "fig4" / "fig4_damping_transmissibility.png").stat().st_size > 10_000
+    for case in ("compliant", "rigid"):
+        assert (out / "playback" / f"{case}.html").stat().st_size > 500_000
+        assert f"playback/{case}.html" in text
+    assert (out / "diagram" / "drop_diagram.svg").stat().st_size > 1_000
+    assert "diagram/drop_diagram.svg" in text
+    assert "`transmission.stiffness`" in text and "[P]" in text  # the parameter table
+    html = (out / "report.html").read_text(encoding="utf-8")
+    assert '<img alt="fig3_stiffness_transmissibility"' in html and "<table>" in html
+    record = json.loads((out / "fig3" / STAGE_FILE).read_text(encoding="utf-8"))
+    assert record["status"] == "ok" and len(record["hash"]) == 64
+    assert record["settings"]["args"] == ["--quick"]
+
+    # Second run: everything cached, much faster.
+    code, second = _run("--out", str(out), "--stages", SUBSET)
+    assert code == 0
+    assert {name: _statuses(report)[name] for name in SUBSET.split(",")} == dict.fromkeys(
+        SUBSET.split(","), "cached")
+    assert second < 0.5 * first
+
+    # --fresh recomputes (fig3 only); the others are reported from the earlier run.
+    code, _ = _run("--out", str(out), "--stages", "fig3", "--fresh")
+    assert code == 0
+    statuses = _statuses(report)
+    assert statuses["fig3"] == "ok" and statuses["fig4"] == "earlier"
+    fresh = json.loads((out / "fig3" / STAGE_FILE).read_text(encoding="utf-8"))
+    assert fresh["finished"] >= record["finished"] and fresh["hash"] == record["hash"]
+
+    # A failing study (here: a fig3 script that raises) leaves the earlier fig3 intact.
+    broken = tmp_path / "studies"
+    broken.mkdir()
+    (broken / "fig3_stiffness_transmissibility.py").write_text(
+        "def main(argv=None):\n    raise RuntimeError('broken on purpose')\n")
+    before = (out / "fig3" / STAGE_FILE).read_bytes()
+    code, _ = _run("--out", str(out), "--stages", "fig3", "--studies", str(broken))
+    assert code == 1
+    assert (out / "fig3" / STAGE_FILE).read_bytes() == before
+    assert (out / "fig3" / "fig3_stiffness_transmissibility.png").is_file()
+    assert "broken on purpose" in (out / "logs" / "fig3.log").read_text(encoding="utf-8")
+    assert _statuses(report)["fig3"] == "failed"
+    assert not list(out.glob(".tmp-*")) and not list(out.glob(".old-*"))
+
+    # An unknown stage is a usage error (exit 2) that leaves the report untouched.
+    saved = report.read_bytes()
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as exit_info:
+        main(["--quick", "--out", str(out), "--stages", "fig3,nope"])
+    assert exit_info.value.code == 2
+    assert "--stages" in capsys.readouterr().err
+    assert report.read_bytes() == saved
+
+
+def test_missing_stage_fails_unless_allowed(tmp_path: Path, capsys):
+    empty = tmp_path / "studies"
+    empty.mkdir()
+    out = tmp_path / "out"
+    args = ["--quick", "--no-progress", "--out", str(out), "--stages", "fig3",
+            "--studies", str(empty)]
+    assert main(args) == 1
+    assert _statuses(out / "report.md")["fig3"] == "missing"
+    assert "missing: fig3" in capsys.readouterr().err
+    assert main([*args, "--allow-missing"]) == 0
+
+
+@pytest.mark.parametrize("kind", ["file", "under_file"])
+def test_unwritable_out_is_a_usage_error(tmp_path: Path, capsys, kind: str):
+    a_file = tmp_path / "a_file"
+    a_file.write_text("keep me")
+    out = a_file if kind == "file" else a_file / "sub"
+    with pytest.raises(SystemExit) as exit_info:
+        main(["--quick", "--out", str(out), "--stages", "fig3"])
+    assert exit_info.value.code == 2
+    assert "--out" in capsys.readouterr().err
+    assert a_file.read_text() == "keep me"
+
+
+def test_bad_workers_and_list(capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["--workers", "0"])
+    assert exit_info.value.code == 2 and "--workers" in capsys.readouterr().err
+    assert main(["--list"]) == 0
+    listed = capsys.readouterr().out
+    for stage in reproduce.STAGES:
+        assert stage.name in listed
+
+
+def test_markdown_to_html():
+    page = markdown_to_html("# Title\n\n| a | b |\n|---|---|\n| `x` | [l](f.png) |\n\n- one\n"
+                            "- two\n\n![fig](d/f.png)\n\ntext **bold** & <tag>\n")
+    assert "<h1>Title</h1>" in page
+    assert "<th>a</th>" in page and "<td><code>x</code></td>" in page
+    assert '<a href="f.png">l</a>' in page and "<li>two</li>" in page
+    assert '<img alt="fig" src="d/f.png"' in page
+    assert "<strong>bold</strong> &amp; &lt;tag&gt;" in page
