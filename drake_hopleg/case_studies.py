@@ -575,11 +575,19 @@ def claim_compliant_larger_grf(compliant: CaseEvidence, rigid: CaseEvidence) -> 
                 f"; during the deceleration the compliant GRF is {100 * -rel_body:.0f}% "
                 "SMALLER (the soft leg decelerates the body over a longer time): here the "
                 "compliant leg protects the joint and lowers the GRF")
-    elif rel > 0:
-        verdict, reason = "PASS", f"compliant GRF {100 * rel:.0f}% larger"
     else:
-        verdict, reason = "FAIL", (f"compliant GRF {100 * -rel:.0f}% smaller: here the "
-                                   "compliant case protects the joint AND lowers the GRF")
+        peak = (f"touchdown peak: compliant {100 * abs(rel):.0f}% "
+                f"{'larger' if rel > 0 else 'smaller'}")
+        body = (f"deceleration phase: compliant {100 * abs(rel_body):.0f}% "
+                f"{'larger' if rel_body > 0 else 'smaller'}")
+        if (rel > 0) == (rel_body > 0):
+            verdict = "PASS" if rel > 0 else "FAIL"
+        else:
+            verdict = "DIFFERS"
+        reason = f"{peak}; {body}"
+        if verdict == "DIFFERS":
+            reason += (" (the touchdown spike follows the reflex's pre-impact retraction, the "
+                       "deceleration phase follows Kh)")
     return ClaimRow(
         "compliant_larger_grf", "V-B",
         "The compliant case has minimized the joint torque more than the rigid case while the "

@@ -139,6 +139,7 @@ class StageOutcome:
     name: str
     status: str  # ok | cached | failed | missing | earlier | not run
     seconds: float = 0.0  # wall time in this call
+    cpu_seconds: float = 0.0  # user + system time of the stage's processes in this call
     note: str = ""
     record: dict[str, Any] = field(default_factory=dict)  # its stage.json (ok, cached, earlier)
 
@@ -254,9 +255,11 @@ def _playback_stage(argv: Sequence[str]) -> int:
                                 label=f"{case}, no reflex", frames_per_second=fps)
         print(f"wrote {path}")
         if case in reflexes:
-            reflex = load_reflex_file(reflexes[case])
+            source = Path(reflexes[case])
+            reflex = load_reflex_file(source)
             path = record_drop_html(config, reflex, path=args.out / f"{case}_reflex.html",
-                                    label=f"{case}, best reflex ({reflexes[case]})",
+                                    label=f"{case}, best reflex ({source.parent.name}/"
+                                          f"{source.name})",
                                     frames_per_second=fps)
             print(f"wrote {path}")
     return 0
@@ -401,6 +404,31 @@ class _Running:
     settings: dict[str, Any]
     start: float
     timeout: float
+    cpu_seconds: float = 0.0
+
+    def poll(self) -> bool:
+        """True when the process has ended (then its exit code and CPU time are set).
+
+        `os.wait4` instead of `Popen.poll` so that the CPU time of the stage (its process and
+        the worker processes it waited for) is known: on a shared machine it, not the wall time,
+        tells how long the stage takes.
+        """
+        if self.process.returncode is not None:
+            return True
+        pid, status, usage = os.wait4(self.process.pid, os.WNOHANG)
+        if pid == 0:
+            return False
+        self.process.returncode = os.waitstatus_to_exitcode(status)
+        self.cpu_seconds = usage.ru_utime + usage.ru_stime
+        return True
+
+    def kill(self) -> None:
+        """Stops the stage's process (only ours, by its pid) and reaps it."""
+        if self.process.returncode is None:
+            self.process.kill()
+            _, status, usage = os.wait4(self.process.pid, 0)
+            self.process.returncode = os.waitstatus_to_exitcode(status)
+            self.cpu_seconds = usage.ru_utime + usage.ru_stime
 
 
 def _child_env() -> dict[str, str]:
@@ -456,15 +484,16 @@ def _finish(run: _Running, out: Path, *, timed_out: bool = False) -> StageOutcom
         failed.parent.mkdir(parents=True, exist_ok=True)
         os.replace(run.tmp, failed)
         tail = log_text.strip().splitlines()[-1:] or [""]
-        return StageOutcome(stage.name, "failed", seconds,
-                            f"{note}; see {LOG_DIR}/{stage.name}.log ({tail[0][:120]})")
+        return StageOutcome(stage.name, "failed", seconds, run.cpu_seconds,
+                            note=f"{note}; see {LOG_DIR}/{stage.name}.log ({tail[0][:120]})")
     record = dict(stage=stage.name, status="ok", hash=settings_hash(run.settings),
-                  settings=run.settings, seconds=round(seconds, 3), outputs=files,
+                  settings=run.settings, seconds=round(seconds, 3),
+                  cpu_seconds=round(run.cpu_seconds, 3), outputs=files,
                   finished=datetime.datetime.now().astimezone().isoformat(timespec="seconds"))
     atomic_write_json(run.tmp / STAGE_FILE, record)
     _install(run.tmp, out / stage.name)
     shutil.rmtree(out / FAILED_DIR / stage.name, ignore_errors=True)
-    return StageOutcome(stage.name, "ok", seconds, record=record)
+    return StageOutcome(stage.name, "ok", seconds, run.cpu_seconds, record=record)
 
 
 def _cached(stage: Stage, out: Path, settings: dict[str, Any]) -> dict[str, Any] | None:
@@ -495,7 +524,8 @@ def run_stages(selected: Sequence[Stage], *, out: Path, studies: Path, quick: bo
     def done(outcome: StageOutcome) -> None:
         outcomes[outcome.name] = outcome
         bar.update(1)
-        bar.write(f"  {outcome.name:<22} {outcome.status:<8} {outcome.seconds:7.1f} s"
+        bar.write(f"  {outcome.name:<22} {outcome.status:<8} {outcome.seconds:7.1f} s wall "
+                  f"{outcome.cpu_seconds:7.1f} s cpu"
                   + (f"  {outcome.note}" if outcome.note else ""), file=sys.stderr)
 
     try:
@@ -508,14 +538,14 @@ def run_stages(selected: Sequence[Stage], *, out: Path, studies: Path, quick: bo
                 pending.remove(stage)
                 start = time.perf_counter()
                 if stage.script is not None and not (studies / stage.script).is_file():
-                    done(StageOutcome(stage.name, "missing", 0.0,
-                                      f"studies/{stage.script} does not exist"))
+                    done(StageOutcome(stage.name, "missing",
+                                      note=f"studies/{stage.script} does not exist"))
                     continue
                 settings = stage_settings(stage, quick=quick, out=out, studies=studies)
                 record = None if fresh else _cached(stage, out, settings)
                 if record is not None:
                     done(StageOutcome(stage.name, "cached", time.perf_counter() - start,
-                                      f"computed in {record.get('seconds', 0):.1f} s on "
+                                      note=f"computed in {record.get('seconds', 0):.1f} s on "
                                       f"{record.get('finished', '?')}", record=record))
                     continue
                 running.append(_start(stage, out=out, studies=studies, quick=quick,
@@ -527,17 +557,15 @@ def run_stages(selected: Sequence[Stage], *, out: Path, studies: Path, quick: bo
             for run in list(running):
                 timed_out = time.perf_counter() - run.start > run.timeout
                 if timed_out:
-                    run.process.kill()
-                    run.process.wait()
-                if run.process.poll() is not None:
+                    run.kill()
+                if run.poll():
                     running.remove(run)
                     done(_finish(run, out, timed_out=timed_out))
             if running:
                 time.sleep(0.2)
     finally:
         for run in running:  # interrupted: stop our own children, keep the earlier results
-            run.process.kill()
-            run.process.wait()
+            run.kill()
             run.log.close()
             shutil.rmtree(run.tmp, ignore_errors=True)
         bar.close()
@@ -633,19 +661,22 @@ def build_report(outcomes: dict[str, StageOutcome], *, out: Path, quick: bool,
               f"| python | {platform.python_version()} on {platform.platform()} "
               f"({os.cpu_count()} cores) |", "",
               "## Stages", "",
-              "| stage | what | status | seconds | note |", "|---|---|---|---|---|"]
+              "| stage | what | status | wall s | cpu s | note |", "|---|---|---|---|---|---|"]
     for stage in STAGES:
         outcome = outcomes[stage.name]
-        seconds = outcome.seconds
+        seconds, cpu = outcome.seconds, outcome.cpu_seconds
         if outcome.status in ("cached", "earlier"):
             seconds = float(outcome.record.get("seconds", 0.0))
+            cpu = float(outcome.record.get("cpu_seconds", 0.0))
         link = f"[{stage.name}](#stage-{stage.name})"
         lines.append(f"| {link} | {_md_escape(stage.title)} | {outcome.status} | "
-                     f"{seconds:.1f} | {_md_escape(outcome.note)} |")
+                     f"{seconds:.1f} | {cpu:.1f} | {_md_escape(outcome.note)} |")
     lines += ["", "Status: ok = computed now; cached = reused (same settings hash); earlier = "
               "not selected in this call, results of an earlier call; failed = see the log; "
               "missing = the study script does not exist yet; not run = never computed here.",
-              "Seconds of cached and earlier stages are those of the run that computed them.",
+              "Seconds of cached and earlier stages are those of the run that computed them; "
+              "cpu s is the user + system time of the stage's processes (on a busy machine the "
+              "wall time is larger, not the cpu time).",
               ""]
 
     claims = out / "claims"
@@ -839,10 +870,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _summary_table(outcomes: dict[str, StageOutcome], selected: Sequence[Stage]) -> str:
-    rows = [f"{'stage':<22} {'status':<8} {'seconds':>8}  note"]
+    rows = [f"{'stage':<22} {'status':<8} {'wall s':>8} {'cpu s':>8}  note"]
     for stage in selected:
         outcome = outcomes[stage.name]
-        rows.append(f"{stage.name:<22} {outcome.status:<8} {outcome.seconds:8.1f}  {outcome.note}")
+        rows.append(f"{stage.name:<22} {outcome.status:<8} {outcome.seconds:8.1f} "
+                    f"{outcome.cpu_seconds:8.1f}  {outcome.note}")
     return "\n".join(rows)
 
 
@@ -887,8 +919,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                     record = read_stage_record(out / stage.name)
                     if record and record.get("status") == "ok":
                         outcomes[stage.name] = StageOutcome(
-                            stage.name, "earlier", 0.0,
-                            f"{record.get('settings', {}).get('mode', '?')} run of "
+                            stage.name, "earlier",
+                            note=f"{record.get('settings', {}).get('mode', '?')} run of "
                             f"{record.get('finished', '?')}", record=record)
                     else:
                         outcomes[stage.name] = StageOutcome(stage.name, "not run")
@@ -900,6 +932,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                 text, title="drake_hopleg reproduction" + (" (quick)" if args.quick else "")))
     except UsageError as err:
         parser.error(str(err))
+    except KeyboardInterrupt:
+        print("\nhopleg reproduce: interrupted; the running stages were stopped, earlier "
+              "results and the earlier report are kept", file=sys.stderr)
+        return 130
     print(_summary_table(outcomes, selected))
     print(f"total {time.perf_counter() - start:.1f} s; report: {out / 'report.md'} "
           f"and {out / 'report.html'}")

@@ -110,7 +110,8 @@ def plot_heatmaps(rows: Sequence[Mapping[str, Any]], out: Path) -> None:
         ax.set_xlabel("transmission stiffness Kh [N m/rad]")
         ax.set_title(f"reflex: {strategy}")
     fig.colorbar(image, ax=axes[0].tolist(), label="safe drop height [cm]")
-    fig.suptitle(f"{TITLE}\nsafe-landing envelope (peak link torque < 123 N m)", fontsize=10)
+    fig.suptitle(f"{TITLE}\nsafe-landing envelope (peak link torque < 123 N m; hatched: does "
+                 "not settle)", fontsize=10, y=1.06)
     for suffix in ("png", "svg"):
         atomic_savefig(fig, out / f"envelope_heatmaps.{suffix}", dpi=150, bbox_inches="tight")
     plt.close(fig)

@@ -594,11 +594,11 @@ class StandingLeg:
 
 
 def stiffest_stable(leg: StandingLeg, case: LegCase, candidates: Sequence[tuple[float, float]],
-                    *, settle_s: float) -> tuple[LegCase, list[dict]]:
+                    *, settle_s: float) -> tuple[LegCase, list[dict], KickTest]:
     """The first (stiffest) (K_p, K_d) of `candidates` that passes `StandingLeg.kick_test`.
 
-    Returns (the case with those gains, one record per candidate tried).  Raises RuntimeError if
-    none passes.
+    Returns (the case with those gains, one record per candidate tried, its kick test); `leg` is
+    left settled with those gains.  Raises RuntimeError if none passes.
     """
     records = []
     for kp, kd in candidates:
@@ -612,5 +612,5 @@ def stiffest_stable(leg: StandingLeg, case: LegCase, candidates: Sequence[tuple[
                             kick_decay_ratio=kick.decay_ratio, saturated=kick.saturated,
                             stable=kick.stable))
         if kick.stable:
-            return trial, records
+            return trial, records, kick
     raise RuntimeError(f"{case.name}: no candidate gain is stable: {records}")
