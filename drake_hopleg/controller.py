@@ -40,7 +40,8 @@ def delay_samples(delay: float, period: float) -> int:
     return int(round(delay / period))
 
 
-# One buffered measurement: q, dq, tau_s, reflex offset, omega_m.
+# One buffered sample: q, dq, tau_s, reflex offset (kept for the record; the controller uses
+# the live reference), omega_m.
 _MEASUREMENT_SIZE = 5
 
 
@@ -161,8 +162,9 @@ class ImpedanceController(LeafSystem):
         (Kp, Kd, kp, ki, knee_reference, voltage_limit, current_limit, back_emf_constant,
          resistance, n_s, _) = context.get_numeric_parameter(self._params_index).value()
         integral = context.get_discrete_state(self._state_index).GetAtIndex(0)
-        q, qdot, tau_s, offset, omega_m = self._delayed_measurement(context, int(n_s))
-        theta_ref = knee_reference + offset
+        q, qdot, tau_s, _, omega_m = self._delayed_measurement(context, int(n_s))
+        # The reference (reflex) is computed in the controller itself: never delayed by sensing.
+        theta_ref = knee_reference + self._reference_offset.Eval(context)[0]
         tau_ref = Kp * (theta_ref - q) - Kd * qdot
         error = tau_ref - tau_s
         v_unsat = kp * error + ki * integral

@@ -211,7 +211,7 @@ def make_drop_diagram(config: DropConfig, *, meshcat=None, export_applied_force:
         from pydrake.multibody.meshcat import ContactVisualizer, ContactVisualizerParams
         from pydrake.visualization import AddDefaultVisualization
 
-        AddDefaultVisualization(builder, meshcat=meshcat, enable_alpha_sliders=False)
+        AddDefaultVisualization(builder, meshcat=meshcat)
         ContactVisualizer.AddToBuilder(
             builder, plant, meshcat,
             ContactVisualizerParams(newtons_per_meter=2000.0, radius=0.004))

@@ -221,8 +221,8 @@ def record_drop(config: DropConfig, reflex: Sequence[float] | None = None, *, me
         frames_per_second: recorded frames per simulated second.
 
     Returns:
-        the drop's result (identical to `simulate_drop` of the same config) and the Meshcat,
-        whose recording is published (`PublishRecording`).
+        the drop's result (that of `simulate_drop` for the same config with the fall simulated
+        step by step) and the Meshcat, whose recording is published (`PublishRecording`).
     """
     from pydrake.geometry import Meshcat
 
@@ -242,6 +242,7 @@ def record_drop(config: DropConfig, reflex: Sequence[float] | None = None, *, me
     horizon = config.scenario.horizon
     frame_times = np.arange(0.0, horizon + 0.5 / frames_per_second, 1.0 / frames_per_second)
     frame_times = frame_times[frame_times <= horizon + 1e-12]
+    meshcat.DeleteRecording()
     meshcat.StartRecording(frames_per_second=frames_per_second,
                            set_visualizations_while_recording=False)
     sim.set_trial(config, start_time=0.0)

@@ -62,7 +62,8 @@ PAPER_CLAIM_HZ = 30.0
 ENERGY_FRACTION = 0.99
 WINDOWS_COMPARED = {"tukey0.1": ("tukey", 0.1), "boxcar": "boxcar", "hann": "hann"}
 TABLE_COLUMNS = (
-    "case", "signal", "unit", "window", "after_s", "time_step_s", "sample_rate_hz", "resolution_hz", "df_hz",
+    "case", "signal", "unit", "window", "after_s", "time_step_s", "sample_rate_hz",
+    "resolution_hz", "df_hz",
     "impact_time_s", "f99_hz", "band99_low_hz", "band99_high_hz", "minus_20db_hz", "peak_hz",
     "fraction_below_30hz", "total_energy", "mean_square", "parseval_relative_error",
     "wall_time_s",

@@ -1,4 +1,4 @@
-"""Beyond the paper: transmissibility of the real, standing leg (vertical foot force -> link torque).
+"""Beyond the paper: transmissibility of the standing leg (vertical foot force -> link torque).
 
 The paper's Sec. III (Figs. 3-5) reasons with a 1-DOF mass-spring-damper.  This study measures the
 frequency response of the simulated leg itself — Drake plant on its SAP ground, series-elastic

@@ -351,8 +351,10 @@ def test_controller_sensor_delay_uses_inputs_of_n_samples_earlier(delay_samples)
     per, n_samples = 4, 30
     _, voltages, _ = _run_controller(delayed_config, _varying_inputs, n_samples * per, 2.5e-4)
     samples = [_varying_inputs(j) for j in range(0, n_samples * per, per)]
-    # Undelayed law fed with the measurement of n samples earlier (the first one before that).
-    shifted = [samples[max(k - delay_samples, 0)] for k in range(n_samples)]
+    # Undelayed law fed with the measurement of n samples earlier (the first one before that);
+    # the reference offset is the controller's own signal and is not delayed.
+    shifted = [samples[max(k - delay_samples, 0)][:3] + (samples[k][3],)
+               + samples[max(k - delay_samples, 0)][4:] for k in range(n_samples)]
     expected, _ = _reference_controller(shifted, ControllerConfig())
     np.testing.assert_allclose(voltages[::per], expected, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(voltages, np.repeat(expected, per), rtol=1e-12, atol=1e-12)

@@ -51,7 +51,6 @@ This module imports Drake (the rest of `drake_hopleg.analysis` does not).
 
 from __future__ import annotations
 
-import copy
 import math
 import time
 from collections.abc import Sequence
@@ -67,7 +66,6 @@ from drake_hopleg.config import DropConfig, make_case, validate
 from drake_hopleg.controller import ControllerState
 from drake_hopleg.diagram import log_slices, make_drop_diagram
 from drake_hopleg.drop import DropSimulator
-from drake_hopleg.model import FootKinematics
 
 __all__ = [
     "FootForceParams",
@@ -177,9 +175,9 @@ def foot_vertical_jacobian(plant, plant_context, shank_length: float) -> np.ndar
 
 def foot_vertical_jacobian_closed_form(thigh_length: float, shank_length: float,
                                        q_hip: float, q_knee: float) -> np.ndarray:
-    """The same Jacobian from `FootKinematics`: z_foot = z - l1 cos(a) - l2 cos(a - q), so
-    [1, l1 sin(a) + l2 sin(a - q), -l2 sin(a - q)] with a = q_hip, q = q_knee."""
-    FootKinematics(thigh_length, shank_length)  # the kinematics this differentiates
+    """The same Jacobian by hand from `FootKinematics.foot_offset`: z_foot = z - l1 cos(a)
+    - l2 cos(a - q), so [1, l1 sin(a) + l2 sin(a - q), -l2 sin(a - q)] with a = q_hip, q = q_knee.
+    """
     a, q = q_hip, q_knee
     return np.array([1.0,
                      thigh_length * math.sin(a) + shank_length * math.sin(a - q),
@@ -487,8 +485,12 @@ class StandingLeg:
 
     # -- runs from the settled state ---------------------------------------------------------
 
-    def _run_from_settled(self, duration: float, *, amplitude=0.0, frequency=0.0, ramp_time=0.0,
-                          knee_kick=0.0):
+    def run_from_settled(self, duration: float, *, amplitude: float = 0.0,
+                         frequency: float = 0.0, ramp_time: float = 0.0,
+                         knee_kick: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        """Restarts from the settled Context, optionally with the foot force and a knee-velocity
+        kick, and simulates `duration` s.  Returns (time since the restart, logger data) with the
+        rows of `drake_hopleg.diagram.log_slices`."""
         context = self.context
         context.SetTimeStateAndParametersFrom(self._settled)
         start = context.get_time()
@@ -509,7 +511,7 @@ class StandingLeg:
     def kick_test(self, *, kick: float = 0.01, duration: float = 0.5) -> KickTest:
         """Kicks the knee velocity by `kick` rad/s and watches the link torque for `duration`."""
         standing = self.standing
-        t, data = self._run_from_settled(duration, knee_kick=kick)
+        t, data = self.run_from_settled(duration, knee_kick=kick)
         deviation = np.abs(data[self._slices["link_torque"]][0] - standing.link_torque)
         early = float(np.max(deviation[t <= 0.1]))
         late = float(np.max(deviation[t >= duration - 0.2]))
@@ -553,13 +555,13 @@ class StandingLeg:
             plans.append((f, ramp_s + discard_s, window))
         longest = max(lead + window for _, lead, window in plans)
         period = self._config.simulation.log_period
-        base_t, base = self._run_from_settled(longest + 2 * period)
+        base_t, base = self.run_from_settled(longest + 2 * period)
         s = self._slices
         mu = self._config.ground.friction
         result = LegFrequencyResponse(case=case, standing=standing, amplitude=amplitude)
         for f, lead, window in plans:
             duration = lead + window
-            t, data = self._run_from_settled(duration + period, amplitude=amplitude, frequency=f,
+            t, data = self.run_from_settled(duration + period, amplitude=amplitude, frequency=f,
                                              ramp_time=ramp_s)
             n = min(t.size, base_t.size)
             if not np.allclose(t[:n], base_t[:n], atol=1e-9):

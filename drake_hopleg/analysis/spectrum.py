@@ -104,7 +104,9 @@ def _as_1d_finite(name: str, values: npt.ArrayLike) -> np.ndarray:
     return array
 
 
-def validate_time_signal(t: npt.ArrayLike, x: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray, float]:
+def validate_time_signal(
+    t: npt.ArrayLike, x: npt.ArrayLike
+) -> tuple[np.ndarray, np.ndarray, float]:
     """Checks a sampled signal and returns (t, x, sample period in s).
 
     Args:
@@ -200,8 +202,10 @@ class PowerSpectrum:
     def psd_db(self) -> np.ndarray:
         """10 log10(psd / max psd), dB relative to the spectral peak (-inf where psd = 0)."""
         peak = float(np.max(self.psd))
+        if peak <= 0.0:
+            return np.full_like(self.psd, -np.inf)
         with np.errstate(divide="ignore"):
-            return 10.0 * np.log10(self.psd / peak) if peak > 0.0 else np.full_like(self.psd, -np.inf)
+            return 10.0 * np.log10(self.psd / peak)
 
     @property
     def cumulative_fraction(self) -> np.ndarray:
