@@ -70,6 +70,10 @@ class DropMetrics:
     """Scalar results of one drop.  Times in s since release unless said otherwise."""
 
     impact_time: float  # first touchdown of the foot (interpolated clearance = 0); nan if none
+    # Peak forces include the exact touchdown value of the point-contact ground: its
+    # Kelvin-Voigt law F = K x + D xdot jumps to D v_touchdown the instant the foot lands, a spike
+    # shorter than any step that a sampled series cannot hold (1131 N sampled at 1 ms vs
+    # 1981 N exact for the default drop).
     peak_grf: float  # max F_z over the run [N]
     peak_grf_100ms: float  # max F_z in the 100 ms after impact [N]
     peak_link_torque: float  # tau* = max |tau| over the run [N m]
@@ -86,6 +90,8 @@ class DropMetrics:
     reward: float  # r = exp(-c tau*); 0 when failed
     failed: bool
     reason: str  # why it failed ("" when it did not)
+    touchdown_grf: float = math.nan  # D v_touchdown for point contact; nan for hydroelastic [N]
+    sampled_peak_grf: float = math.nan  # max of the sampled F_z series alone [N]
 
     def as_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -111,7 +117,8 @@ def slider_fall(config: DropConfig, t):
     """(z, zdot) of the released slider in flight, closed form [m, m/s].
 
     m zddot = -m g - B zdot, z(0) = z0, zdot(0) = 0 with m the total mass and B the slider
-    damping:  zdot = -(m g / B)(1 - exp(-B t / m)),  z = z0 - (m g / B)(t - (m / B)(1 - exp(-B t/m)));
+    damping:  zdot = -(m g / B)(1 - exp(-B t / m)),
+    z = z0 - (m g / B)(t - (m / B)(1 - exp(-B t / m)));
     for B = 0 the free fall z0 - g t^2 / 2.  Exact as long as the leg keeps its posture (it does:
     the knee is held and the hip carries no load in flight; slider drag changes the leg's apparent
     gravity by at most B |zdot| / m, under 0.3 m/s^2 for a 0.2 m drop).
@@ -335,6 +342,11 @@ def compute_metrics(series: DropTimeSeries, config: DropConfig, *,
         slip = float(np.max(np.abs(series.foot_x[after] - series.foot_x[k_imp])))
     else:
         peak_100, slip = math.nan, math.nan
+    touchdown = _touchdown_force(series, config, impact)
+    sampled_peak = float(np.max(series.grf_normal)) if series.grf_normal.size else math.nan
+    peak_grf = max(sampled_peak, touchdown) if math.isfinite(touchdown) else sampled_peak
+    if math.isfinite(touchdown) and math.isfinite(peak_100):
+        peak_100 = max(peak_100, touchdown)
     penetration = float(max(0.0, -np.min(clearance))) if clearance.size else 0.0
     if penetration > MAX_GROUND_COMPRESSION:
         reasons.append(f"foot penetrated {penetration * 1e3:.1f} mm into the ground "
@@ -349,7 +361,7 @@ def compute_metrics(series: DropTimeSeries, config: DropConfig, *,
     reward = 0.0 if failed else math.exp(-config.reward.scale * peak_tau)
     return DropMetrics(
         impact_time=impact,
-        peak_grf=float(np.max(series.grf_normal)) if series.grf_normal.size else math.nan,
+        peak_grf=peak_grf,
         peak_grf_100ms=peak_100,
         peak_link_torque=peak_tau,
         peak_link_torque_time_after_impact=float(t[k_peak] - impact) if t.size else math.nan,
@@ -359,7 +371,25 @@ def compute_metrics(series: DropTimeSeries, config: DropConfig, *,
         max_knee_angle=float(np.max(series.knee_angle)),
         voltage_saturation_fraction=float(np.mean(series.voltage_saturated > 0.5)),
         foot_slip=slip, max_penetration=penetration, knee_at_limit=knee_at_limit,
-        other_contact=other_contact, reward=reward, failed=failed, reason="; ".join(reasons))
+        other_contact=other_contact, reward=reward, failed=failed, reason="; ".join(reasons),
+        touchdown_grf=touchdown, sampled_peak_grf=sampled_peak)
+
+
+def _touchdown_force(series: DropTimeSeries, config: DropConfig, impact: float) -> float:
+    """D * (downward foot speed at touchdown) [N] for the point-contact ground; nan otherwise.
+
+    The foot's vertical speed is zdot + d/dt (foot offset below the hip), extrapolated linearly
+    from the last two samples before touchdown (the flight is smooth there).
+    """
+    if config.ground.contact_model != "point" or not math.isfinite(impact):
+        return math.nan
+    t = series.time
+    k = int(np.searchsorted(t, impact))  # first sample at or after touchdown
+    if k < 2:
+        return math.nan
+    speed = -np.gradient(series.foot_clearance[:k], t[:k])
+    v0 = speed[-1] + (speed[-1] - speed[-2]) * (impact - t[k - 1]) / (t[k - 1] - t[k - 2])
+    return float(config.ground.damping * max(v0, 0.0))
 
 
 _SIMULATORS: dict[tuple, DropSimulator] = {}

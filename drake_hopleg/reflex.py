@@ -56,9 +56,10 @@ class ReflexGenerator(LeafSystem):
     control sample at which the foot contact sensor reads F_z > contact_force_threshold, or
     the knee torque sensor reads |tau_s| > torque_threshold (tau_s is zero in flight), plus
     detection_latency.  The trigger is structural (the detector and its inputs are only used
-    when it is not "time"); it is also stored in the parameters for checking.  The detector runs at the control period, so the controller, which
-    samples at the same instants, sees the reflex start one period after the crossing at the
-    earliest.  theta_r > 0 asks for more knee flexion (a retraction).
+    when it is not "time"); it is also stored in the parameters.  The detector runs at the
+    control period, so the controller, which samples at the same instants, sees the reflex start
+    one period after the crossing at the earliest.  theta_r > 0 asks for more knee flexion
+    (a retraction).
 
     .. pydrake_system::
 

@@ -55,7 +55,7 @@ class SeriesElasticTransmission(LeafSystem):
     tau is the link (transmission) torque: it acts on the shank about the knee axis (+ = towards
     flexion) and its reaction on the thigh; it is the torque the harmonic drive must survive and
     the paper's "link torque".  The torque sensor measures only the torsion-bar deflection,
-    tau_s = K_h (theta_m / N - q_knee) (the paper's eq. 4), which is what the torque loop feeds back.
+    tau_s = K_h (theta_m / N - q_knee) (the paper's eq. 4), which the torque loop feeds back.
 
     The rotor state is advanced every `time_step` with the exact zero-order-hold solution of the
     linear rotor-on-spring model for the motor torque and the knee state held over the step.

@@ -352,7 +352,9 @@ def test_hydroelastic_ground_lands_like_point_contact():
     hydro = simulate_drop(config).metrics
     assert not hydro.failed, hydro.reason
     # Measured: 796 N vs 1131 N point (-30 %; rigid case +6 %): a softer law at small depth.
-    assert hydro.peak_grf == pytest.approx(point.peak_grf, rel=0.35)
+    # The hydroelastic law has no force jump at touchdown: compare with the sampled point force.
+    assert hydro.peak_grf == pytest.approx(point.sampled_peak_grf, rel=0.35)
+    assert point.peak_grf == pytest.approx(point.touchdown_grf)
     assert hydro.max_penetration < config.leg.foot_radius  # did not fall through
     assert hydro.impact_time == pytest.approx(point.impact_time, abs=1e-3)
     assert hydro.peak_link_torque == pytest.approx(point.peak_link_torque, rel=0.35)

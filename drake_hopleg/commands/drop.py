@@ -9,8 +9,15 @@ import math
 import sys
 from pathlib import Path
 
-from drake_hopleg.config import CASES, ConfigError, DropConfig, config_to_yaml, load_config, \
-    make_case, validate
+from drake_hopleg.config import (
+    CASES,
+    ConfigError,
+    DropConfig,
+    config_to_yaml,
+    load_config,
+    make_case,
+    validate,
+)
 from drake_hopleg.fileio import atomic_save_npz, atomic_savefig, atomic_write_text
 
 
