@@ -34,7 +34,8 @@ impedance controller — by a stepped-sine test:
      lever arm r.
 
    The logged force of the ground and the applied force act over the same plant step (checked
-   against the momentum balance, 2e-5 N), so F + dGRF is the force the plant integrates.
+   against the momentum balance in tests/test_leg_response.py), so F + dGRF is the force the
+   plant integrates.
 
 Signs: tau > 0 pushes the knee towards flexion.  An upward force at the foot flexes the knee, so
 the static lever arm r = dtau/dF = -dz_foot/dq_knee is negative (about -0.256 m at 90 deg).
