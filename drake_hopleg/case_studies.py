@@ -1,7 +1,7 @@
 """Helpers shared by the paper's case studies (Sec. V, VI): learned reflexes, impact detection,
 impact-time prediction and the claims table.
 
-- Learning: `ReflexObjective` (a picklable drop-trial objective for `run_learning`),
+- Learning: the shared picklable drop objective (`drake_hopleg.rollouts.DropObjective`),
   `reflex_search_space` (the reflex box, optionally restricted to start before / after the
   predicted impact), `learn_best_reflex` (RLPF through `run_learning` and a process pool) and
   `obtain_reflex` (load ``best_reflex_<case>[_<restrict>].yaml`` from a folder, else learn it).
@@ -47,6 +47,7 @@ from drake_hopleg.learning import (
     write_best_reflex_yaml,
     write_trials_csv,
 )
+from drake_hopleg.rollouts import LEG_RLPF_BETA, DropObjective
 
 PAPER_TRIALS = 500  # RLPF trials per learning run in the paper (Sec. V)
 RESTRICTIONS = (None, "post_impact", "pre_impact")
@@ -172,37 +173,6 @@ def drop_height_for_impact_time(config: DropConfig, impact_time: float) -> float
 # Learning the reflex.
 
 
-def drop_outcome(result: DropResult) -> dict[str, Any]:
-    """The scalar outcome of one drop, as a learning objective reports it."""
-    m = result.metrics
-    return dict(reward=m.reward, failed=m.failed, reason=m.reason,
-                tau_max=m.peak_link_torque, impact_time=m.impact_time,
-                peak_time_after_impact=m.peak_link_torque_time_after_impact,
-                peak_grf=m.peak_grf, peak_motor_torque=m.peak_motor_torque_reflected)
-
-
-class ReflexObjective:
-    """A picklable learning objective: one drop of `config` with the trial's reflex.
-
-    Args:
-        config: the drop (case, trigger, delays...); its reflex times are replaced per trial.
-        label: a short name for the checkpoint and the logs.
-    """
-
-    def __init__(self, config: DropConfig, *, label: str = "drop"):
-        self.config = copy.deepcopy(config)
-        self.label = label
-
-    def __repr__(self) -> str:
-        c = self.config
-        return (f"ReflexObjective({self.label!r}, Kh={c.transmission.stiffness:g}, "
-                f"Kp={c.controller.position_stiffness:g}, h={c.scenario.drop_height:g}, "
-                f"trigger={c.reflex.trigger!r})")
-
-    def __call__(self, params: Mapping[str, float]) -> dict[str, Any]:
-        return drop_outcome(simulate_drop(self.config, to_reflex_tuple(params)))
-
-
 def reflex_search_space(config: DropConfig, restrict: str | None = None) -> PolicySpace:
     """The reflex box searched by the studies.
 
@@ -325,11 +295,11 @@ def learn_best_reflex(
     space = reflex_search_space(config, restrict)
     batch = min(10, trials) if batch is None else min(batch, trials)
     optimizer = RLPF(space.dim, budget=trials, seed=seed, n_init=min(10, max(1, trials // 3)),
-                     weighting=weighting)
+                     weighting=weighting, beta=LEG_RLPF_BETA)
     own = executor is None and workers is not None and workers > 1
     pool = make_executor(workers) if own else executor
     try:
-        result = run_learning(ReflexObjective(config, label=label), space, optimizer,
+        result = run_learning(DropObjective.from_config(config, case=label), space, optimizer,
                               trials=trials, batch=batch, executor=pool, progress=progress)
     finally:
         if own and pool is not None:
@@ -814,6 +784,9 @@ def point_mass_peak_force(mass: float, velocity: float, stiffness: float,
 def claim_peak_impact_force(compliant: CaseEvidence, rigid: CaseEvidence) -> ClaimRow:
     runs = {f"{e.name} {label}": m.peak_grf for e in (compliant, rigid)
             for label, m in (("no reflex", e.no_reflex), ("best", e.best_metrics))}
+    sampled = max(m.sampled_peak_grf for e in (compliant, rigid)
+                  for m in (e.no_reflex, e.best_metrics))
+    between = sampled < PAPER_PEAK_FORCE < max(runs.values())
     worst_name = max(runs, key=runs.get)
     worst = runs[worst_name]
     config = compliant.config
@@ -831,9 +804,12 @@ def claim_peak_impact_force(compliant: CaseEvidence, rigid: CaseEvidence) -> Cla
         f"{worst:.0f} ({worst_name}); a rigid {mass:.2f} kg point mass: {point:.0f}",
         "PASS" if ok else "DIFFERS",
         ("within 15% of 1600 N" if ok else
-         f"{100 * rel:+.0f}% vs 1600 N; the bound D v = {config.ground.damping * velocity:.0f} N "
-         "of a rigid body is not reached because the leg's joints yield and the 1 ms discrete "
-         "contact averages the touchdown spike"),
+         f"{100 * rel:+.0f}% vs 1600 N: the linear ground's force jumps to D v at touchdown "
+         "whatever the leg does after it, so any 0.2 m drop peaks near D sqrt(2 g h) = "
+         f"{config.ground.damping * velocity:.0f} N (a little less here: the slider damping "
+         "slows the fall); the spike is shorter than a step, so a sampled force shows less "
+         f"(this model's 1 kHz series: {sampled:.0f} N)"
+         + ("; the paper's 1600 N lies between the two" if between else "")),
         dict(peak=worst, paper=PAPER_PEAK_FORCE, point_mass=point))
 
 

@@ -542,7 +542,7 @@ def _learn_reflex(config: DropConfig, settings: SweepSettings,
     """RLPF on the reflex at `reference_height` [m]; returns the reflex relative to touchdown."""
     from drake_hopleg.drop import predicted_touchdown_time
     from drake_hopleg.learning import RLPF, reflex_policy_space, run_learning, to_reflex_tuple
-    from drake_hopleg.rollouts import DropObjective
+    from drake_hopleg.rollouts import LEG_RLPF_BETA, LEG_RLPF_WEIGHTING, DropObjective
 
     reference = _at_height(config, reference_height, settings)
     t_td = predicted_touchdown_time(reference)
@@ -553,7 +553,8 @@ def _learn_reflex(config: DropConfig, settings: SweepSettings,
     no_reflex = space.to_unit({"t1": space.lo[0], "duration": 0.0, "theta_r": 0.0})
     trials = settings.learning_trials
     optimizer = RLPF(space.dim, budget=trials, seed=settings.seed,
-                     n_init=max(1, trials // 5), weighting="sharpened", prior=no_reflex)
+                     n_init=max(1, trials // 5), weighting=LEG_RLPF_WEIGHTING,
+                     beta=LEG_RLPF_BETA, prior=no_reflex)
     objective = DropObjective.from_config(reference, case="envelope")
     learned = run_learning(objective, space, optimizer, trials=trials, batch=1, executor=None,
                            progress=False)

@@ -9,12 +9,13 @@ Each stage is a study script of ``studies/`` (run by file path, in its own proce
 and ``DIR/report.html`` with relative links, so the folder can be moved or zipped as a whole.
 
 Caching: every stage folder holds ``stage.json`` with a hash of its settings (stage name,
-arguments, package version, the study's source and the stage's input files).  A stage whose hash
+arguments, package version, the library's source, the study's source and the stage's input
+files).  A stage whose hash
 matches and whose outputs are present is reused ("cached") unless ``--fresh``.  A stage runs into
 a temporary folder that replaces the old one only when it succeeded, so a failure (or Ctrl+C)
 leaves the earlier results intact; its log goes to ``DIR/logs/<stage>.log`` and its partial
-outputs to ``DIR/.failed/<stage>/``.  The hash does not cover the library (``drake_hopleg/``):
-after changing it, run with ``--fresh``.
+outputs to ``DIR/.failed/<stage>/``.  A change of the library (``drake_hopleg/``) recomputes
+every stage.
 
 A stage whose script does not exist (yet) is "missing": it is listed in the summary and in the
 report and makes the command exit 1, unless ``--allow-missing``.  A failed stage also exits 1.
@@ -202,10 +203,24 @@ def _stage_inputs(stage: Stage, out: Path, studies: Path) -> dict[str, str]:
     raise ValueError(f"stage {stage.name}: neither a script nor a built-in")
 
 
+def library_hash() -> str:
+    """sha256 over the library's own source (every drake_hopleg/**/*.py and the model files):
+    a change of the simulator or of an analysis invalidates every cached stage."""
+    digest = hashlib.sha256()
+    from drake_hopleg.model import model_directory
+
+    files = sorted(PACKAGE_DIR.rglob("*.py")) + sorted(model_directory().glob("*.urdf"))
+    for path in files:
+        digest.update(path.name.encode())
+        digest.update(path.read_bytes())
+    return digest.hexdigest()
+
+
 def stage_settings(stage: Stage, *, quick: bool, out: Path, studies: Path) -> dict[str, Any]:
     """Everything the cache key covers."""
     return dict(stage=stage.name, mode="quick" if quick else "full", args=stage.args(quick),
-                package_version=__version__, inputs=_stage_inputs(stage, out, studies))
+                package_version=__version__, library=library_hash(),
+                inputs=_stage_inputs(stage, out, studies))
 
 
 def settings_hash(settings: dict[str, Any]) -> str:

@@ -59,6 +59,15 @@ def _reflex_from_params(params: Mapping[str, float]) -> tuple[float, float, floa
     return to_reflex_tuple(params)
 
 
+# RLPF's weights on the leg.  The rewards exp(-0.001 tau*) of this leg lie in about 0.6-0.9, so
+# raw weights R_i / sum R are nearly uniform (rlpf.md's known weakness).  Measured on the rigid
+# case (3 seeds, 150 trials, batch 10): median best reward 0.8240 raw, 0.8279 sharpened beta 5,
+# 0.8285 sharpened beta 20 (tau* 192.6 vs 188.2 N m).  Every tool that learns the reflex on the
+# leg uses these settings unless told otherwise (`hopleg learn --weighting raw` for the paper's).
+LEG_RLPF_WEIGHTING = "sharpened"
+LEG_RLPF_BETA = 20.0
+
+
 @dataclass(frozen=True)
 class DropObjective:
     """The learning objective: one drop with the reflex of the given parameters.

@@ -18,17 +18,11 @@ from __future__ import annotations
 import argparse
 import copy
 import dataclasses
-import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
 
-try:
-    import drake_hopleg  # noqa: F401
-except ModuleNotFoundError:  # run as `python studies/<this>.py` from an uninstalled checkout
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from drake_hopleg.case_studies import (  # noqa: E402
+from drake_hopleg.case_studies import (
     SIGNIFICANT_REDUCTION,
     add_learning_arguments,
     case_overrides,
@@ -43,9 +37,9 @@ from drake_hopleg.case_studies import (  # noqa: E402
     obtain_reflex,
     write_claims,
 )
-from drake_hopleg.config import CASES  # noqa: E402
-from drake_hopleg.drop import simulate_drop  # noqa: E402
-from drake_hopleg.fileio import atomic_write_json  # noqa: E402
+from drake_hopleg.config import CASES
+from drake_hopleg.drop import simulate_drop
+from drake_hopleg.fileio import atomic_write_json
 
 
 def evidence_json(evidence) -> dict:

@@ -9,19 +9,13 @@ from the saved curves.  The model is translational (k in N/m, b in N s/m, m in k
 from __future__ import annotations
 
 import argparse
-import sys
 from collections.abc import Sequence
 from pathlib import Path
 
 import matplotlib
 
-try:
-    import drake_hopleg  # noqa: F401
-except ModuleNotFoundError:  # run as `python studies/<this>.py` from an uninstalled checkout
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from drake_hopleg.analysis.bode_plots import SweepCase, write_sweep_study  # noqa: E402
-from drake_hopleg.analysis.transmissibility import (  # noqa: E402
+from drake_hopleg.analysis.bode_plots import SweepCase, write_sweep_study
+from drake_hopleg.analysis.transmissibility import (
     MassSpringDamper,
     frequency_grid_hz,
 )

@@ -11,26 +11,20 @@ parameters (JSON) first, then draws the figure (PNG, SVG) from the saved curves.
 from __future__ import annotations
 
 import argparse
-import sys
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
-try:
-    import drake_hopleg  # noqa: F401
-except ModuleNotFoundError:  # run as `python studies/<this>.py` from an uninstalled checkout
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from drake_hopleg.config import make_case  # noqa: E402
-from drake_hopleg.drop import predicted_touchdown_time  # noqa: E402
-from drake_hopleg.fileio import (  # noqa: E402
+from drake_hopleg.config import make_case
+from drake_hopleg.drop import predicted_touchdown_time
+from drake_hopleg.fileio import (
     atomic_save_npz,
     atomic_savefig,
     atomic_write_json,
     atomic_write_text,
 )
-from drake_hopleg.reflex import filtered_pulse  # noqa: E402
+from drake_hopleg.reflex import filtered_pulse
 
 # (t1 [s], t2 [s], theta_r [rad]): an early long pulse, one around the impact, a late short one.
 DEFAULT_EXAMPLES = ((0.12, 0.30, 0.25), (0.19, 0.26, 0.50), (0.23, 0.28, 0.35))

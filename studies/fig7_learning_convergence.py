@@ -34,6 +34,7 @@ import numpy as np  # noqa: E402
 from drake_hopleg.fileio import atomic_savefig, atomic_write_json, atomic_write_text  # noqa: E402
 from drake_hopleg.learning.policy import to_reflex_tuple  # noqa: E402
 from drake_hopleg.learning.runner import write_best_reflex_yaml  # noqa: E402
+from drake_hopleg.rollouts import LEG_RLPF_BETA, LEG_RLPF_WEIGHTING  # noqa: E402
 
 CASES = ("compliant", "rigid")
 METHODS = ("rlpf", "random", "power", "cmaes")
@@ -46,8 +47,9 @@ COLUMNS = ("part", "case", "optimizer", "seed", "trial", "reward", "failed", "t1
 def _sizes(quick: bool) -> dict:
     if quick:
         return {"convergence_trials": 40, "comparison_seeds": 1, "comparison_trials": 20}
-    # 2 x 500 + 4 methods x 3 seeds x 300 = 4600 trials: ~4.6 min on 2 cores at 0.12 s/trial.
-    return {"convergence_trials": 500, "comparison_seeds": 3, "comparison_trials": 300}
+    # 2 x 500 + 4 methods x 3 seeds x 200 = 3400 trials: ~7.5 min on one core at 0.13 s/trial
+    # (the reproduce command runs it beside the envelope sweep, so a full report stays < 15 min).
+    return {"convergence_trials": 500, "comparison_seeds": 3, "comparison_trials": 200}
 
 
 def _simulate(args: argparse.Namespace) -> None:
@@ -55,7 +57,7 @@ def _simulate(args: argparse.Namespace) -> None:
 
     sizes = _sizes(args.quick)
     objectives = {case: DropObjective.for_case(case) for case in CASES}
-    rlpf = (("weighting", args.weighting),)
+    rlpf = (("weighting", args.weighting), ("beta", args.beta))
     jobs = [LearningJob(objectives[case], "rlpf", 0, sizes["convergence_trials"],
                         optimizer_settings=rlpf, label="convergence") for case in CASES]
     jobs += [LearningJob(objectives["rigid"], method, seed, sizes["comparison_trials"],
@@ -183,8 +185,11 @@ def main(argv: list[str] | None = None) -> int:
                         help="short mode: 40 trials per case, 1 seed x 20 trials per method")
     parser.add_argument("--workers", type=int, default=None,
                         help="worker processes (default: all cores)")
-    parser.add_argument("--weighting", choices=("raw", "sharpened"), default="raw",
-                        help="RLPF resampling weights (default raw, as in the paper)")
+    parser.add_argument("--beta", type=float, default=LEG_RLPF_BETA,
+                        help="RLPF sharpening exponent (default %(default)s)")
+    parser.add_argument("--weighting", choices=("raw", "sharpened"), default=LEG_RLPF_WEIGHTING,
+                        help="RLPF resampling weights (default sharpened; raw is the paper's "
+                             "R_i / sum R)")
     parser.add_argument("--replot", action="store_true",
                         help="only remake the figures from --out/fig7_trials.csv")
     args = parser.parse_args(argv)

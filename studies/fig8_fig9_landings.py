@@ -16,19 +16,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
-try:
-    import drake_hopleg  # noqa: F401
-except ModuleNotFoundError:  # run as `python studies/<this>.py` from an uninstalled checkout
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from drake_hopleg.case_studies import (  # noqa: E402
+from drake_hopleg.case_studies import (
     add_learning_arguments,
     configured_case,
     learning_trials,
@@ -36,9 +30,9 @@ from drake_hopleg.case_studies import (  # noqa: E402
     metrics_dict,
     obtain_reflex,
 )
-from drake_hopleg.config import CASES  # noqa: E402
-from drake_hopleg.drop import simulate_drop  # noqa: E402
-from drake_hopleg.fileio import atomic_save_npz, atomic_savefig, atomic_write_json  # noqa: E402
+from drake_hopleg.config import CASES
+from drake_hopleg.drop import simulate_drop
+from drake_hopleg.fileio import atomic_save_npz, atomic_savefig, atomic_write_json
 
 FIGURE = {"compliant": 8, "rigid": 9}
 RUNS = ("best", "none")

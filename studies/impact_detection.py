@@ -21,28 +21,22 @@ import csv
 import io
 import json
 import math
-import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
-try:
-    import drake_hopleg  # noqa: F401
-except ModuleNotFoundError:  # run as `python studies/<this>.py` from an uninstalled checkout
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from drake_hopleg.case_studies import (  # noqa: E402
+from drake_hopleg.case_studies import (
     PAPER_DETECTION_LEAD,
     PAPER_EXPERIMENT_IMPACT,
     configured_case,
     detect_impact,
     free_fall_time,
 )
-from drake_hopleg.config import CASES  # noqa: E402
-from drake_hopleg.drop import predicted_touchdown_time, simulate_drop  # noqa: E402
-from drake_hopleg.fileio import (  # noqa: E402
+from drake_hopleg.config import CASES
+from drake_hopleg.drop import predicted_touchdown_time, simulate_drop
+from drake_hopleg.fileio import (
     atomic_save_npz,
     atomic_savefig,
     atomic_write_json,

@@ -23,19 +23,13 @@ import csv
 import io
 import json
 import math
-import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
-try:
-    import drake_hopleg  # noqa: F401
-except ModuleNotFoundError:  # run as `python studies/<this>.py` from an uninstalled checkout
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from drake_hopleg.analysis.spectrum import (  # noqa: E402
+from drake_hopleg.analysis.spectrum import (
     DEFAULT_AFTER_S,
     DEFAULT_BEFORE_S,
     DEFAULT_WINDOW,
@@ -47,8 +41,8 @@ from drake_hopleg.analysis.spectrum import (  # noqa: E402
     power_spectrum,
     spectral_peak,
 )
-from drake_hopleg.config import CASES, make_case  # noqa: E402
-from drake_hopleg.fileio import (  # noqa: E402
+from drake_hopleg.config import CASES, make_case
+from drake_hopleg.fileio import (
     atomic_save_npz,
     atomic_savefig,
     atomic_write_json,

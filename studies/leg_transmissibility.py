@@ -31,19 +31,13 @@ import csv
 import io
 import json
 import math
-import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
-try:
-    import drake_hopleg  # noqa: F401
-except ModuleNotFoundError:  # run as `python studies/<this>.py` from an uninstalled checkout
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from drake_hopleg.fileio import atomic_savefig, atomic_write_json, atomic_write_text  # noqa: E402
+from drake_hopleg.fileio import atomic_savefig, atomic_write_json, atomic_write_text
 
 STEM = "leg_transmissibility"
 CASE_NAMES = ("compliant-impedance", "compliant-stiff", "rigid-impedance", "rigid-stiff")

@@ -21,17 +21,11 @@ import copy
 import csv
 import io
 import json
-import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
 
-try:
-    import drake_hopleg  # noqa: F401
-except ModuleNotFoundError:  # run as `python studies/<this>.py` from an uninstalled checkout
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from drake_hopleg.case_studies import (  # noqa: E402
+from drake_hopleg.case_studies import (
     add_learning_arguments,
     configured_case,
     drop_height_for_impact_time,
@@ -39,9 +33,9 @@ from drake_hopleg.case_studies import (  # noqa: E402
     maybe_executor,
     obtain_reflex,
 )
-from drake_hopleg.config import CASES  # noqa: E402
-from drake_hopleg.drop import predicted_touchdown_time, simulate_drop  # noqa: E402
-from drake_hopleg.fileio import atomic_savefig, atomic_write_json, atomic_write_text  # noqa: E402
+from drake_hopleg.config import CASES
+from drake_hopleg.drop import predicted_touchdown_time, simulate_drop
+from drake_hopleg.fileio import atomic_savefig, atomic_write_json, atomic_write_text
 
 STEM = "prediction_robustness"
 RUNS = ("no_reflex", "timed", "retimed_contact", "learned_contact")

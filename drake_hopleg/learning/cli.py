@@ -108,14 +108,16 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--weighting",
         choices=("raw", "sharpened"),
-        default="raw",
-        help="RLPF resampling weights (default raw = R_i / sum R)",
+        default="sharpened",
+        help="RLPF resampling weights: sharpened exp(beta (R - R_min) / (R_max - R_min)) "
+        "(default; the leg's rewards share a large offset) or raw = R_i / sum R (the paper's)",
     )
     parser.add_argument(
         "--beta",
         type=float,
-        default=5.0,
-        help="RLPF sharpening exponent (with --weighting sharpened)",
+        default=20.0,
+        help="RLPF sharpening exponent (with --weighting sharpened; default 20, measured best "
+        "on the leg, see drake_hopleg.rollouts.LEG_RLPF_BETA)",
     )
     parser.add_argument(
         "--n-init", type=int, default=10, help="RLPF initial uniform trials (default 10)"
@@ -161,8 +163,8 @@ def make_learning_optimizer(
     *,
     seed: int,
     budget: int,
-    weighting: str = "raw",
-    beta: float = 5.0,
+    weighting: str = "sharpened",
+    beta: float = 20.0,
     n_init: int = 10,
 ):
     """An optimizer by name with this command's settings (RLPF gets budget, weighting...)."""
