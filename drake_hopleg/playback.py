@@ -31,6 +31,8 @@ from typing import Any
 
 import numpy as np
 
+from drake_hopleg.commands.drop import parse_reflex
+from drake_hopleg.commands.drop import read_reflex_file as load_reflex_file
 from drake_hopleg.config import CASES, ConfigError, DropConfig, load_config, make_case, validate
 from drake_hopleg.fileio import atomic_write_text
 
@@ -54,44 +56,6 @@ class DropRecording:
     result: Any  # drake_hopleg.drop.DropResult
     meshcat: Any  # pydrake.geometry.Meshcat
     frames: int  # recorded animation frames
-
-
-def parse_reflex(text: str) -> tuple[float, float, float]:
-    """Parses "t1,t2,theta_r" (s since release, s since release, rad > 0 = retraction)."""
-    parts = [p for p in text.replace(" ", "").split(",") if p]
-    if len(parts) != 3:
-        raise ConfigError(f"--reflex: expected three numbers t1,t2,theta_r, got {text!r}")
-    try:
-        t1, t2, theta_r = (float(p) for p in parts)
-    except ValueError as err:
-        raise ConfigError(f"--reflex: not a number in {text!r}") from err
-    return t1, t2, theta_r
-
-
-def load_reflex_file(path: str | Path) -> tuple[float, float, float]:
-    """Reads (t1, t2, theta_r) from a reflex YAML file.
-
-    Accepts the file of `drake_hopleg.learning.runner.write_best_reflex_yaml`
-    (``reflex: {t1: ..., t2: ..., theta_r: ...}``) or the three keys at the top level.
-    """
-    import yaml
-
-    path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except OSError as err:
-        raise ConfigError(f"--reflex-file: cannot read {path}: {err.strerror}") from err
-    except yaml.YAMLError as err:
-        raise ConfigError(f"--reflex-file: {path} is not valid YAML: {err}") from err
-    if isinstance(data, dict) and isinstance(data.get("reflex"), dict):
-        data = data["reflex"]
-    if not isinstance(data, dict) or not {"t1", "t2", "theta_r"} <= set(data):
-        raise ConfigError(f"--reflex-file: {path} has no t1, t2, theta_r (at the top level or "
-                          "under 'reflex:')")
-    try:
-        return float(data["t1"]), float(data["t2"]), float(data["theta_r"])
-    except (TypeError, ValueError) as err:
-        raise ConfigError(f"--reflex-file: {path}: t1, t2, theta_r must be numbers") from err
 
 
 def playback_config(config: DropConfig, reflex: Sequence[float] | None = None) -> DropConfig:

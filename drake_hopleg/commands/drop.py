@@ -22,31 +22,43 @@ from drake_hopleg.fileio import atomic_save_npz, atomic_savefig, atomic_write_te
 
 
 def parse_reflex(text: str) -> tuple[float, float, float]:
-    """'t1,t2,theta' [s, s, rad] -> a tuple, with a clear error."""
-    parts = text.split(",")
+    """Parses "t1,t2,theta_r" (s since release, s since release, rad > 0 = retraction)."""
+    parts = [p for p in text.replace(" ", "").split(",") if p]
+    if len(parts) != 3:
+        raise ConfigError(f"--reflex: expected three numbers t1,t2,theta_r, got {text!r}")
     try:
-        values = tuple(float(p) for p in parts)
-    except ValueError:
-        values = ()
-    if len(values) != 3 or not all(math.isfinite(v) for v in values):
-        raise ConfigError(f"--reflex: expected t1,t2,theta_r (three numbers), got {text!r}")
-    return values  # type: ignore[return-value]
+        t1, t2, theta_r = (float(p) for p in parts)
+    except ValueError as err:
+        raise ConfigError(f"--reflex: not a number in {text!r}") from err
+    if not all(math.isfinite(v) for v in (t1, t2, theta_r)):
+        raise ConfigError(f"--reflex: t1, t2, theta_r must be finite, got {text!r}")
+    return t1, t2, theta_r
 
 
 def read_reflex_file(path: str | Path) -> tuple[float, float, float]:
-    """A reflex YAML (t1, t2, theta_r at the top level or under `reflex:`)."""
+    """Reads (t1, t2, theta_r) from a reflex YAML file.
+
+    Accepts the file of `drake_hopleg.learning.runner.write_best_reflex_yaml`
+    (``reflex: {t1: ..., t2: ..., theta_r: ...}``) or the three keys at the top level.
+    """
     import yaml
 
+    path = Path(path)
     try:
-        data = yaml.safe_load(Path(path).read_text(encoding="utf-8"))
-    except (OSError, yaml.YAMLError) as err:
-        raise ConfigError(f"--reflex-file: cannot read {path}: {err}") from err
+        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except OSError as err:
+        raise ConfigError(f"--reflex-file: cannot read {path}: {err.strerror}") from err
+    except yaml.YAMLError as err:
+        raise ConfigError(f"--reflex-file: {path} is not valid YAML: {err}") from err
     if isinstance(data, dict) and isinstance(data.get("reflex"), dict):
         data = data["reflex"]
+    if not isinstance(data, dict) or not {"t1", "t2", "theta_r"} <= set(data):
+        raise ConfigError(f"--reflex-file: {path} has no t1, t2, theta_r (at the top level or "
+                          "under 'reflex:')")
     try:
-        return tuple(float(data[k]) for k in ("t1", "t2", "theta_r"))  # type: ignore
-    except (TypeError, KeyError, ValueError) as err:
-        raise ConfigError(f"--reflex-file: {path} needs numbers t1, t2, theta_r") from err
+        return float(data["t1"]), float(data["t2"]), float(data["theta_r"])
+    except (TypeError, ValueError) as err:
+        raise ConfigError(f"--reflex-file: {path}: t1, t2, theta_r must be numbers") from err
 
 
 def config_from_args(args) -> DropConfig:
