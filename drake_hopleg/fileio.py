@@ -82,3 +82,15 @@ def atomic_savefig(fig: Any, path: str | os.PathLike, **kwargs: Any) -> None:
     path = Path(path)
     with atomic_open(path, "wb") as handle:
         fig.savefig(handle, format=path.suffix.lstrip("."), **kwargs)
+
+
+def save_figure(fig: Any, folder: str | os.PathLike, stem: str, *, dpi: int = 150,
+                formats: tuple[str, ...] = ("png", "svg")) -> list[Path]:
+    """Saves `fig` as folder/stem.<format> for every format (PNG and SVG), atomically.
+
+    Returns the paths written, in the order of `formats`.
+    """
+    paths = [Path(folder) / f"{stem}.{fmt}" for fmt in formats]
+    for path in paths:
+        atomic_savefig(fig, path, dpi=dpi)
+    return paths

@@ -20,9 +20,9 @@ from drake_hopleg.config import make_case
 from drake_hopleg.drop import predicted_touchdown_time
 from drake_hopleg.fileio import (
     atomic_save_npz,
-    atomic_savefig,
     atomic_write_json,
     atomic_write_text,
+    save_figure,
 )
 from drake_hopleg.reflex import filtered_pulse
 
@@ -69,9 +69,7 @@ def plot(data: dict[str, np.ndarray], meta: dict, out: Path) -> list[Path]:
     ax.legend(fontsize=7, loc="upper left", ncol=2)
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    paths = [out / f"{STEM}.png", out / f"{STEM}.svg"]
-    for path in paths:
-        atomic_savefig(fig, path, dpi=150)
+    paths = save_figure(fig, out, STEM, dpi=150)
     plt.close(fig)
     return paths
 

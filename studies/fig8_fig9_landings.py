@@ -32,7 +32,7 @@ from drake_hopleg.case_studies import (
 )
 from drake_hopleg.config import CASES
 from drake_hopleg.drop import simulate_drop
-from drake_hopleg.fileio import atomic_save_npz, atomic_savefig, atomic_write_json
+from drake_hopleg.fileio import atomic_save_npz, atomic_write_json, save_figure
 
 FIGURE = {"compliant": 8, "rigid": 9}
 RUNS = ("best", "none")
@@ -112,9 +112,7 @@ def plot_case(case: str, data: dict, meta: dict, out: Path) -> list[Path]:
                  f"h = {info['drop_height']:g} m)")
     fig.tight_layout()
     stem = f"fig{FIGURE[case]}_{case}_landing"
-    paths = [out / f"{stem}.png", out / f"{stem}.svg"]
-    for path in paths:
-        atomic_savefig(fig, path, dpi=130)
+    paths = save_figure(fig, out, stem, dpi=130)
     plt.close(fig)
     return paths
 

@@ -38,9 +38,9 @@ from drake_hopleg.config import CASES
 from drake_hopleg.drop import predicted_touchdown_time, simulate_drop
 from drake_hopleg.fileio import (
     atomic_save_npz,
-    atomic_savefig,
     atomic_write_json,
     atomic_write_text,
+    save_figure,
 )
 
 STEM = "impact_detection"
@@ -116,9 +116,7 @@ def plot(meta: dict, data: dict, out: Path) -> list[Path]:
     fig.suptitle(f"Fig. 10 analogue: impact detection, {meta['drop_height']:g} m drop "
                  f"({meta['case']} leg)")
     fig.tight_layout()
-    paths = [out / f"{STEM}.png", out / f"{STEM}.svg"]
-    for path in paths:
-        atomic_savefig(fig, path, dpi=130)
+    paths = save_figure(fig, out, STEM, dpi=130)
     plt.close(fig)
     return paths
 

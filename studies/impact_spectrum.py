@@ -44,9 +44,9 @@ from drake_hopleg.analysis.spectrum import (
 from drake_hopleg.config import CASES, make_case
 from drake_hopleg.fileio import (
     atomic_save_npz,
-    atomic_savefig,
     atomic_write_json,
     atomic_write_text,
+    save_figure,
 )
 
 STEM = "impact_spectrum"
@@ -247,9 +247,7 @@ def plot(out: Path) -> list[Path]:
     figure.suptitle(
         "Sec. III 'frequencies up to 30 Hz': spectrum of a 0.2 m landing, no reflex "
         f"(periodogram, Tukey 0.1, dt = {meta['time_steps_s'][0] * 1e3:g} ms)")
-    paths = [out / f"{STEM}.png", out / f"{STEM}.svg"]
-    for path in paths:
-        atomic_savefig(figure, path, dpi=150)
+    paths = save_figure(figure, out, STEM, dpi=150)
     return paths
 
 

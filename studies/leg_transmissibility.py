@@ -37,7 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_hopleg.fileio import atomic_savefig, atomic_write_json, atomic_write_text
+from drake_hopleg.fileio import atomic_write_json, atomic_write_text, save_figure
 
 STEM = "leg_transmissibility"
 CASE_NAMES = ("compliant-impedance", "compliant-stiff", "rigid-impedance", "rigid-stiff")
@@ -334,9 +334,7 @@ def plot(out: Path) -> list[Path]:
     axes[1, 1].legend(fontsize="x-small")
     figure.suptitle("Beyond the paper (cf. Figs. 3-5): the standing leg's transmissibility, "
                     "vertical foot force -> link torque (stepped sine on the Drake model)")
-    paths = [out / f"{STEM}.png", out / f"{STEM}.svg"]
-    for path in paths:
-        atomic_savefig(figure, path, dpi=150)
+    paths = save_figure(figure, out, STEM, dpi=150)
     return paths
 
 

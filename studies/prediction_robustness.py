@@ -35,7 +35,7 @@ from drake_hopleg.case_studies import (
 )
 from drake_hopleg.config import CASES
 from drake_hopleg.drop import predicted_touchdown_time, simulate_drop
-from drake_hopleg.fileio import atomic_savefig, atomic_write_json, atomic_write_text
+from drake_hopleg.fileio import atomic_write_json, atomic_write_text, save_figure
 
 STEM = "prediction_robustness"
 RUNS = ("no_reflex", "timed", "retimed_contact", "learned_contact")
@@ -93,9 +93,7 @@ def plot(data: dict, out: Path) -> list[Path]:
     axes[0, 0].legend(fontsize=7)
     fig.suptitle("Prediction robustness (beyond the paper; cf. Sec. V, ±0.01 m ⇒ ±7 ms)")
     fig.tight_layout()
-    paths = [out / f"{STEM}.png", out / f"{STEM}.svg"]
-    for path in paths:
-        atomic_savefig(fig, path, dpi=130)
+    paths = save_figure(fig, out, STEM, dpi=130)
     plt.close(fig)
     return paths
 

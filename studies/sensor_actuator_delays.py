@@ -35,7 +35,7 @@ from drake_hopleg.case_studies import (
 )
 from drake_hopleg.config import CASES
 from drake_hopleg.drop import simulate_drop
-from drake_hopleg.fileio import atomic_savefig, atomic_write_json, atomic_write_text
+from drake_hopleg.fileio import atomic_write_json, atomic_write_text, save_figure
 
 STEM = "sensor_actuator_delays"
 KINDS = {"sensing": "sensor_delay", "actuation": "actuation_delay"}
@@ -90,9 +90,7 @@ def plot(data: dict, out: Path) -> list[Path]:
     fig.suptitle("Sensor and actuator delays (beyond the paper; reflex learned at zero delay, "
                  "fixed; x = failed trial)")
     fig.tight_layout()
-    paths = [out / f"{STEM}.png", out / f"{STEM}.svg"]
-    for path in paths:
-        atomic_savefig(fig, path, dpi=130)
+    paths = save_figure(fig, out, STEM, dpi=130)
     plt.close(fig)
     return paths
 
