@@ -187,10 +187,10 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Path]:
                      f"{cell(r['tau_fixed'], r['failed_fixed'])} | "
                      f"{cell(r['tau_none'], r['failed_none'])} | {cell(r['tau_relearned'])} |")
     lines += ["", f"Largest difference between a sensing and an actuation delay of the same "
-              f"length: {data['max_difference_sensing_vs_actuation']:.3g} N m.  The controller "
-              "buffers the reflex reference offset together with the measurements, so a sensing "
-              "delay also delays the reflex; for this linear loop the two delays then act "
-              "alike."]
+              f"length: {data['max_difference_sensing_vs_actuation']:.3g} N m.  A sensing delay "
+              "delays the measurements (q, dq, tau_s) but not the reflex, which the controller "
+              "computes itself; an actuation delay also delays the reflex's effect on the "
+              "voltage."]
     atomic_write_text(paths["md"], "\n".join(lines) + "\n")
     data = json.loads(paths["json"].read_text(encoding="utf-8"))
     png, svg = plot(data, out)
