@@ -32,7 +32,13 @@ class DcMotor(LeafSystem):
         i[n+1] = a i[n] + (1 - a) (v - K_w omega_m) / R,     a = exp(-R h / L),
 
     so the 0.74 ms electrical time constant is resolved exactly at any step (explicit schemes
-    are unstable at 1 ms).
+    are unstable at 1 ms).  The torque handed to the rotor for the coming step is K_t times the
+    *mean* current over it (exact for the same held inputs),
+
+        i_mean = i_ss + (i[n] - i_ss) (1 - a) L / (R h),     i_ss = (v - K_w omega_m) / R,
+
+    i.e. the exact motor impulse of the step: the current settles within one 1 ms step, so
+    handing over i[n] instead would lag the torque by about half a step.
 
     .. pydrake_system::
 
@@ -48,7 +54,8 @@ class DcMotor(LeafSystem):
         voltage: terminal voltage v [V].
         motor_speed: rotor speed omega_m = dtheta_m/dt on the motor side [rad/s].
         current: armature current i [A] (the state).
-        motor_torque: electromagnetic torque K_t i on the motor side [N m].
+        motor_torque: electromagnetic torque K_t i_mean on the motor side over the coming step
+            [N m] (depends on voltage and motor_speed: direct feedthrough).
 
     Numeric parameters (`MotorParams`): torque_constant K_t [N m/A], back_emf_constant K_w
     [V s/rad], resistance R [ohm], inductance L [H].
