@@ -111,7 +111,8 @@ def _add_leg(parser: Parser, leg: LegConfig, ground: GroundConfig):
     return parser.AddModelsFromString(leg_urdf(leg, ground), "urdf")[0]
 
 
-def make_drop_diagram(config: DropConfig, *, meshcat=None, export_applied_force: bool = False):
+def make_drop_diagram(config: DropConfig, *, meshcat=None, visualization_period: float = 1 / 64,
+                      export_applied_force: bool = False):
     """Builds the drop diagram for `config` and returns (diagram, DropDiagramHandles).
 
     Args:
@@ -119,6 +120,8 @@ def make_drop_diagram(config: DropConfig, *, meshcat=None, export_applied_force:
             only provides the defaults of the numeric parameters.
         meshcat: an optional `pydrake.geometry.Meshcat` to visualize the leg and its contact
             forces on.
+        visualization_period: how often the visualizers publish to `meshcat` [s] (a recording
+            gets one frame per publish).
         export_applied_force: also export the plant's applied generalized force input as the
             diagram input port "applied_generalized_force" (3-vector [F_z (N), tau_hip (N m),
             tau_knee (N m)] in the plant's velocity order), e.g. for a force at the foot mapped
@@ -209,12 +212,14 @@ def make_drop_diagram(config: DropConfig, *, meshcat=None, export_applied_force:
     visualizer = None
     if meshcat is not None:
         from pydrake.multibody.meshcat import ContactVisualizer, ContactVisualizerParams
-        from pydrake.visualization import AddDefaultVisualization
+        from pydrake.visualization import ApplyVisualizationConfig, VisualizationConfig
 
-        AddDefaultVisualization(builder, meshcat=meshcat)
+        ApplyVisualizationConfig(VisualizationConfig(publish_period=visualization_period),
+                                 builder, meshcat=meshcat)
         ContactVisualizer.AddToBuilder(
             builder, plant, meshcat,
-            ContactVisualizerParams(newtons_per_meter=2000.0, radius=0.004))
+            ContactVisualizerParams(publish_period=visualization_period,
+                                    newtons_per_meter=2000.0, radius=0.004))
         visualizer = True
 
     if export_applied_force:

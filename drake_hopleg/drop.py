@@ -188,10 +188,11 @@ def _with_reflex(config: DropConfig, reflex) -> DropConfig:
 class DropSimulator:
     """A built drop diagram and its Simulator, reused for every trial of one structure."""
 
-    def __init__(self, config: DropConfig, *, meshcat=None):
+    def __init__(self, config: DropConfig, *, meshcat=None, visualization_period: float = 1 / 64):
         validate(config)
         self._key = structural_key(config)
-        self.diagram, self.handles = make_drop_diagram(config, meshcat=meshcat)
+        self.diagram, self.handles = make_drop_diagram(
+            config, meshcat=meshcat, visualization_period=visualization_period)
         self.simulator = Simulator(self.diagram)
         self._slices = log_slices()
 

@@ -197,31 +197,19 @@ def record_drop(config: DropConfig, reflex: Sequence[float] | None = None, *, me
     config = playback_config(config, reflex)
     if meshcat is None:
         meshcat = Meshcat(port=0)
-    sim = DropSimulator(config, meshcat=meshcat)
-    # First pass: the result (its traces are drawn as the static chart).
-    result = sim.run(config)
+    # One pass: the visualizers publish once per frame, and the recording keeps those frames.
+    sim = DropSimulator(config, meshcat=meshcat, visualization_period=1.0 / frames_per_second)
     _set_camera(meshcat, config)
-    _draw_static(meshcat, result)
-    # Second pass, recorded: the same trial, published at every frame.
-    horizon = config.scenario.horizon
-    frame_times = np.arange(0.0, horizon + 0.5 / frames_per_second, 1.0 / frames_per_second)
-    frame_times = frame_times[frame_times <= horizon + 1e-12]
     meshcat.DeleteRecording()
     meshcat.StartRecording(frames_per_second=frames_per_second,
                            set_visualizations_while_recording=False)
-    sim.set_trial(config, start_time=0.0)
-    simulator, diagram = sim.simulator, sim.diagram
-    context = simulator.get_mutable_context()
-    simulator.Initialize()
-    try:
-        for t in frame_times:
-            if t > context.get_time():
-                simulator.AdvanceTo(float(t))
-            diagram.ForcedPublish(context)
-    except RuntimeError:  # a failed drop still shows what happened until the failure
-        pass
+    result = sim.run(config)  # a failed drop still shows what happened until the failure
+    horizon = config.scenario.horizon
+    frame_times = np.arange(0.0, horizon + 0.5 / frames_per_second, 1.0 / frames_per_second)
+    frame_times = frame_times[frame_times <= horizon + 1e-12]
     _animate_chart(meshcat, result, frame_times)
     meshcat.StopRecording()
+    _draw_static(meshcat, result)  # the chart's traces need the whole drop
     recording = meshcat.get_mutable_recording()
     recording.set_loop_mode(recording.LoopMode.kLoopRepeat)
     recording.set_repetitions(1000)
