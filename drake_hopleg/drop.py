@@ -19,7 +19,13 @@ from pydrake.systems.analysis import Simulator
 from drake_hopleg.config import DropConfig, ReflexConfig, validate
 from drake_hopleg.controller import ControllerState, controller_params_vector
 from drake_hopleg.diagram import log_slices, make_drop_diagram, structural_key
-from drake_hopleg.model import FootKinematics, initial_hip_angle, initial_slider_height
+from drake_hopleg.model import (
+    BASE_BOX_SIZE,
+    KNEE_SPHERE_RADIUS,
+    FootKinematics,
+    initial_hip_angle,
+    initial_slider_height,
+)
 from drake_hopleg.motor import motor_params_vector
 from drake_hopleg.reflex import reflex_params_vector
 from drake_hopleg.transmission import transmission_params_vector
@@ -357,7 +363,9 @@ def compute_metrics(series: DropTimeSeries, config: DropConfig, *,
     margin = 1e-3
     knee_at_limit = bool(np.any(series.knee_angle <= leg.knee_lower_limit + margin)
                          or np.any(series.knee_angle >= leg.knee_upper_limit - margin))
-    other_contact = bool(np.any(series.slider_height < 0.5 * 0.08 + 1e-3))
+    knee_height = series.slider_height - leg.thigh_length * np.cos(series.hip_angle)
+    other_contact = bool(np.any(series.slider_height < 0.5 * BASE_BOX_SIZE[2] + 1e-3)
+                         or np.any(knee_height < KNEE_SPHERE_RADIUS + 1e-3))
     failed = bool(reasons)
     reward = 0.0 if failed else math.exp(-config.reward.scale * peak_tau)
     return DropMetrics(
