@@ -7,6 +7,7 @@
     hopleg learn      learn the landing reflex with RLPF (or a baseline)
     hopleg sweep      the safe-landing envelope
     hopleg view       meshcat playback of a drop (and an offline HTML file)
+    hopleg explore    live explorer: sliders for the drop, the drive and the reflex
     hopleg reproduce  every study of the paper into one report
 """
 
@@ -23,6 +24,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "learn": ("drake_hopleg.cli.learn", "learn the landing reflex (RLPF, baselines)"),
     "sweep": ("drake_hopleg.cli.sweep", "safe-landing envelope sweep"),
     "view": ("drake_hopleg.cli.view", "meshcat playback of a drop"),
+    "explore": ("drake_hopleg.cli.explore", "live explorer: sliders, drop, learn, save"),
     "reproduce": ("drake_hopleg.cli.reproduce", "run every study into one report"),
 }
 

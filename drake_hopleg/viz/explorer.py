@@ -1,0 +1,505 @@
+"""The live explorer: drag the stiffness, the gains and the reflex, press "drop", see the landing.
+
+`Explorer` puts sliders and buttons into Drake's own Meshcat (`Meshcat.AddSlider`, `AddButton`)
+and answers them from `poll()`, one step of the loop `run()` repeats:
+
+- sliders (`SLIDERS`): drop height, K_h (transmission.stiffness), the outer PD gains K_p and K_d
+  (controller.position_stiffness, position_damping), the reflex (its onset t1 relative to the
+  predicted impact of the closed-form fall, `trial.flight.predicted_touchdown_time`, its
+  duration t2 - t1 and its height theta_r) and the drive's current limit (0 off, 1 on).  Every
+  range is the slider's physical span clamped to the field's allowed range (`slider_range`,
+  the ``lo``/``hi`` metadata of `drake_hopleg.scenario`);
+- buttons: "compliant case" / "rigid case" (the case selector: loads the named scenario, with
+  the --config file and --set overrides over it), "drop", "learn reflex (quick)" and "save
+  scenario".
+
+"drop" simulates the scenario at the accurate fidelity and replays it with
+`drake_hopleg.viz.playback.record_drop` (the leg, the green contact force arrow, the torque chart
+of |link torque| and |motor torque| against their limits); the result (tau*, the peak motor
+torque and current with their limits and margins from `trial.safety.safety_check`, the sampled
+peak GRF, safe or unsafe) is written into the page as text.  Meshcat draws no text, so the text
+is rendered to a PNG (matplotlib, Agg) and shown as the texture of a flat OBJ mesh beside the
+chart (`show_text`).  A failed drop (`trial.metrics.PhysicsCheck`: diverged, a limit cycle, the
+foot through the ground...) shows its reason instead of a result.  "learn reflex (quick)" runs
+RLPF for `LEARN_TRIALS` trials at the fast fidelity with the accurate re-check
+(`landing.learn.learn_best_reflex`; a fixed budget, a few seconds), sets the reflex sliders to
+the best reflex and drops it.  "save scenario" writes the scenario as YAML (`save_config`):
+``hopleg drop --config FILE`` reproduces the drop (the same tau*).
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import shutil
+import tempfile
+import textwrap
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from drake_hopleg.landing.reflex import DURATION_BOUNDS, THETA_R_BOUNDS, Reflex
+from drake_hopleg.scenario import (
+    CASES,
+    ConfigError,
+    Scenario,
+    load_scenario,
+    save_config,
+    validate,
+)
+from drake_hopleg.trial.flight import predicted_touchdown_time
+
+LEARN_TRIALS = 40  # RLPF trials of "learn reflex (quick)" (about 4 s at the fast fidelity)
+FRAMES_PER_SECOND = 100.0  # recorded frames per simulated second of a "drop"
+TEXT_PATH = "/hopleg_explorer/text"  # meshcat path of the text pane
+# The text pane, in world metres on the x-z plane: above the torque chart of the playback.
+TEXT_X0, TEXT_Z0, TEXT_WIDTH, TEXT_HEIGHT = 0.42, 0.63, 0.92, 0.46
+TEXT_Y = -0.25  # in front of the leg and the chart (the camera looks along +y)
+TEXT_PIXELS_PER_METRE = 1000.0
+TEXT_COLUMNS = 84  # longer lines are wrapped
+
+# The sliders' derived (non-Scenario) quantities.
+T1_AFTER_IMPACT = "reflex.t1 - impact"
+DURATION = "reflex.t2 - t1"
+DROP, LEARN, SAVE = "drop", "learn reflex (quick)", "save scenario"
+CASE_BUTTONS = {f"{case} case": case for case in CASES}
+
+
+@dataclass(frozen=True)
+class Slider:
+    """One slider: its label in the page (with the unit), what it sets and its physical span.
+
+    Attributes:
+        label: the name shown in the page (and passed to Meshcat).
+        field: the dotted Scenario field, or T1_AFTER_IMPACT / DURATION.
+        lo, hi: the physical span of the slider (clamped further by `slider_range`).
+        step: the slider's increment.
+    """
+
+    label: str
+    field: str
+    lo: float
+    hi: float
+    step: float
+
+
+SLIDERS = (
+    Slider("drop height [m]", "drop.drop_height", 0.0, 0.5, 0.005),
+    Slider("Kh spring [N m/rad]", "transmission.stiffness", 100.0, 10000.0, 10.0),
+    Slider("Kp outer PD [N m/rad]", "controller.position_stiffness", 0.0, 4000.0, 10.0),
+    Slider("Kd outer PD [N m s/rad]", "controller.position_damping", 0.0, 50.0, 0.5),
+    Slider("reflex t1 - impact [s]", T1_AFTER_IMPACT, -0.2, 0.2, 0.001),
+    Slider("reflex duration [s]", DURATION, *DURATION_BOUNDS, 0.005),
+    Slider("reflex theta_r [rad]", "reflex.theta_r", *THETA_R_BOUNDS, 0.01),
+    Slider("current limit (0 off, 1 on)", "controller.current_limit_enabled", 0.0, 1.0, 1.0),
+)
+
+
+def _field(field_name: str) -> dataclasses.Field | None:
+    """The dataclass field of a dotted Scenario name (None for a derived quantity)."""
+    group, _, name = field_name.partition(".")
+    fields = {f.name: f for f in dataclasses.fields(Scenario)}
+    if group not in fields or not name:
+        return None
+    sub = fields[group].default_factory()
+    return next((f for f in dataclasses.fields(sub) if f.name == name), None)
+
+
+def slider_range(slider: Slider) -> tuple[float, float]:
+    """The slider's span [lo, hi] clamped to its field's allowed range (an open bound moves in
+    by one step), in the field's unit."""
+    lo, hi = slider.lo, slider.hi
+    f = _field(slider.field)
+    if f is not None:
+        meta = f.metadata
+        if meta.get("lo") is not None:
+            lo = max(lo, meta["lo"] + (slider.step if meta.get("lo_open") else 0.0))
+        if meta.get("hi") is not None:
+            hi = min(hi, meta["hi"] - (slider.step if meta.get("hi_open") else 0.0))
+    if not lo < hi:
+        raise ValueError(f"slider {slider.label!r}: empty range [{lo}, {hi}]")
+    return lo, hi
+
+
+def slider_values(config: Scenario) -> dict[str, float]:
+    """The exact value of every slider for `config` (an inactive reflex: t1 at the impact,
+    zero duration and height)."""
+    reflex = Reflex.from_config(config)
+    impact = predicted_touchdown_time(config)
+    values = {}
+    for slider in SLIDERS:
+        if slider.field == T1_AFTER_IMPACT:
+            value = reflex.t1 - impact if reflex.active else 0.0
+        elif slider.field == DURATION:
+            value = reflex.duration if reflex.active else 0.0
+        else:
+            group, name = slider.field.split(".")
+            value = float(getattr(getattr(config, group), name))
+        values[slider.label] = value
+    return values
+
+
+def apply_slider_values(base: Scenario, values: dict[str, float]) -> Scenario:
+    """A validated copy of `base` with the slider `values` (label -> value) set.
+
+    The reflex starts `T1_AFTER_IMPACT` after the predicted impact of the new drop height and
+    lasts `DURATION`; with a zero height or duration it is no reflex (0, 0, 0).
+
+    Raises:
+        ConfigError: a value outside its field's allowed range, naming the field.
+    """
+    config = copy.deepcopy(base)
+    by_field = {slider.field: values[slider.label] for slider in SLIDERS if slider.label in values}
+    for field_name, value in by_field.items():
+        if field_name in (T1_AFTER_IMPACT, DURATION):
+            continue
+        group, name = field_name.split(".")
+        if name == "current_limit_enabled":
+            value = bool(round(value))
+        setattr(getattr(config, group), name, value)
+    shape = slider_values(base)
+    offset = by_field.get(T1_AFTER_IMPACT, shape[_label(T1_AFTER_IMPACT)])
+    duration = by_field.get(DURATION, shape[_label(DURATION)])
+    theta_r = config.reflex.theta_r
+    if theta_r != 0.0 and duration > 0.0:
+        t1 = max(0.0, predicted_touchdown_time(config) + offset)
+        config.reflex.t1, config.reflex.t2 = t1, t1 + duration
+    else:
+        config.reflex.t1 = config.reflex.t2 = config.reflex.theta_r = 0.0
+    return validate(config)
+
+
+def _label(field_name: str) -> str:
+    return next(slider.label for slider in SLIDERS if slider.field == field_name)
+
+
+@dataclass(frozen=True)
+class DropReport:
+    """What the page shows after a "drop".
+
+    Attributes:
+        config: the scenario simulated.
+        result: its `DropResult` (accurate fidelity).
+        verdict: its `SafetyVerdict`.
+        lines: the text shown in the page.
+        wall_time: seconds from the press to the published replay [s].
+    """
+
+    config: Scenario
+    result: Any
+    verdict: Any
+    lines: tuple[str, ...]
+    wall_time: float
+
+    @property
+    def tau_max(self) -> float:
+        """tau*, the peak |link torque| [N m]."""
+        return float(self.result.metrics.peak_link_torque)
+
+
+def report_lines(result, verdict, *, label: str) -> list[str]:
+    """The text of a drop: tau*, motor torque, current and GRF, safe or unsafe with the margins
+    (or the failure reason when the drop failed)."""
+    from drake_hopleg.viz.playback import chart_axes_text
+
+    config, m = result.config, result.metrics
+    reflex = Reflex.from_config(config)
+    lines = [f"{label}: {reflex.describe()}, accurate fidelity"]
+    if m.failed:
+        lines.append("UNSTABLE: no result for this setting")
+        lines += [f"  {part.strip()}" for part in m.reason.split(";")]
+        return lines
+    margins = verdict.margins()
+    N = config.transmission.gear_ratio
+    lines += [
+        f"tau* = {m.peak_link_torque:.1f} N m  (limit {verdict.link_torque_limit:g} N m, "
+        f"margin {100 * margins['link_torque']:+.0f} %)",
+        f"peak motor torque {verdict.peak_motor_torque:.3f} N m (motor side) = "
+        f"{N * verdict.peak_motor_torque:.0f} N m at the link  (limit "
+        f"{verdict.motor_torque_limit:g} N m, "
+        f"margin {100 * margins['motor_torque']:+.0f} %)",
+        f"peak current {verdict.peak_current:.1f} A  (limit {verdict.current_limit:g} A, "
+        f"margin {100 * margins['current']:+.0f} %)"
+        + ("" if config.controller.current_limit_enabled else ", limit off"),
+        f"peak GRF {m.sampled_peak_grf:.0f} N (sampled); impact {m.impact_time * 1e3:.1f} ms "
+        "after release",
+        "SAFE landing" if verdict.safe else "UNSAFE: " + "; ".join(verdict.violations),
+        chart_axes_text(result).replace("chart axes: ", "chart: "),
+        "blue |link torque|, orange |motor torque| at the link; thin lines: their limits",
+    ]
+    return lines
+
+
+def _text_png(lines: list[str], path: Path, *, width_px: int, height_px: int) -> None:
+    """Renders `lines` (long ones wrapped) into a PNG of width_px x height_px (matplotlib,
+    Agg); the font is as large as the longest line and the number of lines allow."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    rows = []
+    for line in lines:
+        parts = textwrap.wrap(line, TEXT_COLUMNS, subsequent_indent="    ") or [""]
+        rows += [(part, line) for part in parts]
+    dpi = 100.0
+    figure = Figure(figsize=(width_px / dpi, height_px / dpi), dpi=dpi,
+                    facecolor=(1.0, 1.0, 1.0))
+    FigureCanvasAgg(figure)
+    slots = max(len(rows), 8) + 0.5
+    longest = max(len(part) for part, _ in rows)
+    # A line is ~1.5 font sizes high; a character ~0.6 font sizes wide [pt = px 72 / dpi].
+    size = min(height_px / slots / 1.5, 0.96 * width_px / max(longest, 40) / 0.6) * 72.0 / dpi
+    for k, (part, line) in enumerate(rows):
+        bad = line.startswith(("UNSAFE", "UNSTABLE"))
+        good = line.startswith("SAFE")
+        weight = "bold" if k == 0 or bad or good else "normal"
+        color = (0.75, 0.05, 0.05) if bad else (0.05, 0.45, 0.1) if good else (0.0, 0.0, 0.0)
+        figure.text(0.015, 1.0 - (k + 0.9) / slots, part, fontsize=size, family="sans-serif",
+                    weight=weight, color=color, va="baseline")
+    figure.savefig(path, dpi=dpi, facecolor=figure.get_facecolor())
+
+
+def show_text(meshcat, lines: list[str], *, folder: Path, path: str = TEXT_PATH,
+              x0: float = TEXT_X0, z0: float = TEXT_Z0, width: float = TEXT_WIDTH,
+              height: float = TEXT_HEIGHT, y: float = TEXT_Y) -> Path:
+    """Shows `lines` in the page: a PNG of the text on a flat OBJ rectangle facing the camera.
+
+    Args:
+        meshcat: the Meshcat.
+        lines: the text, one entry per line.
+        folder: where the mesh, material and texture files are written.
+        path: the Meshcat path of the pane.
+        x0, z0, width, height: the rectangle on the x-z plane [m].
+        y: its depth [m] (the camera looks along +y).
+
+    Returns:
+        the OBJ file shown.
+    """
+    from pydrake.geometry import Mesh
+
+    folder.mkdir(parents=True, exist_ok=True)
+    stem = f"text_{time.monotonic_ns()}"  # a new name each time: no stale texture in a browser
+    _text_png(list(lines), folder / f"{stem}.png",
+              width_px=int(TEXT_PIXELS_PER_METRE * width),
+              height_px=int(TEXT_PIXELS_PER_METRE * height))
+    # Unlit: the texture is the emissive map of a black material, so the lights do not shade it.
+    (folder / f"{stem}.mtl").write_text(
+        f"newmtl text\nKa 0 0 0\nKd 0 0 0\nKs 0 0 0\nKe 1 1 1\nmap_Ke {stem}.png\n",
+        encoding="utf-8")
+    x1, z1 = x0 + width, z0 + height
+    (folder / f"{stem}.obj").write_text(
+        f"mtllib {stem}.mtl\n"
+        f"v {x0} {y} {z0}\nv {x1} {y} {z0}\nv {x1} {y} {z1}\nv {x0} {y} {z1}\n"
+        "vt 0 0\nvt 1 0\nvt 1 1\nvt 0 1\nvn 0 -1 0\nusemtl text\n"
+        "f 1/1/1 2/2/1 3/3/1\nf 1/1/1 3/3/1 4/4/1\n", encoding="utf-8")
+    meshcat.SetObject(path, Mesh(str(folder / f"{stem}.obj")))
+    for old in folder.glob("text_*"):
+        if not old.name.startswith(stem):
+            old.unlink(missing_ok=True)
+    return folder / f"{stem}.obj"
+
+
+class Explorer:
+    """Sliders and buttons on a Meshcat that set, drop, learn and save a scenario.
+
+    Args:
+        meshcat: the Meshcat to use (its controls are added here, removed by `close`).
+        case: the named scenario the sliders start from ("compliant" or "rigid").
+        config_text: a YAML text loaded over each case (a --config file).
+        overrides: dotted FIELD=VALUE assignments loaded after it (--set).
+        save_path: the YAML file "save scenario" writes.
+        learn_trials: RLPF trials of "learn reflex (quick)".
+        frames_per_second: recorded frames per simulated second of a replay.
+
+    Raises:
+        ConfigError: the case, the text or an override is invalid (naming the field).
+    """
+
+    def __init__(self, meshcat, *, case: str = "compliant", config_text: str | None = None,
+                 overrides: tuple[str, ...] | list[str] = (),
+                 save_path: str | Path = "explorer_scenario.yaml",
+                 learn_trials: int = LEARN_TRIALS,
+                 frames_per_second: float = FRAMES_PER_SECOND):
+        if isinstance(learn_trials, bool) or not isinstance(learn_trials, int) \
+                or not 1 <= learn_trials <= 1000:
+            raise ConfigError(f"learn_trials: must be an integer in [1, 1000], got "
+                              f"{learn_trials!r}")
+        if not frames_per_second > 0.0:
+            raise ConfigError(f"frames_per_second: must be > 0, got {frames_per_second!r}")
+        self.meshcat = meshcat
+        self.save_path = Path(save_path)
+        self.learn_trials = learn_trials
+        self.frames_per_second = frames_per_second
+        self._config_text = config_text
+        self._overrides = tuple(overrides)
+        self._folder = Path(tempfile.mkdtemp(prefix="hopleg_explorer_"))
+        self.report: DropReport | None = None
+        self.lines: list[str] = []
+        self.case = case
+        self._base = self._case_scenario(case)
+        self._values = slider_values(self._base)  # the exact value each slider stands for
+        self._shown: dict[str, float] = {}  # what each slider showed when last read or set
+        for slider in SLIDERS:
+            lo, hi = slider_range(slider)
+            self._shown[slider.label] = meshcat.AddSlider(
+                name=slider.label, min=lo, max=hi, step=slider.step,
+                value=min(max(self._values[slider.label], lo), hi))
+        self._buttons = (*CASE_BUTTONS, DROP, LEARN, SAVE)
+        for name in self._buttons:
+            meshcat.AddButton(name)
+        self._clicks = dict.fromkeys(self._buttons, 0)
+        self._show([f"{case} case: set the sliders, then press \"drop\"",
+                     "open the controls (top right) for the sliders and buttons"])
+
+    def _case_scenario(self, case: str) -> Scenario:
+        return load_scenario(case, text=self._config_text, overrides=self._overrides)
+
+    def _show(self, lines: list[str]) -> None:
+        self.lines = list(lines)
+        show_text(self.meshcat, self.lines, folder=self._folder)
+
+    @property
+    def config(self) -> Scenario:
+        """The scenario the sliders set now (validated).
+
+        Raises:
+            ConfigError: a slider combination outside the allowed ranges.
+        """
+        return apply_slider_values(self._base, self._values)
+
+    def _read_sliders(self) -> bool:
+        """Takes each slider the user moved (its value differs from the one last seen); True
+        when one moved."""
+        moved = False
+        for slider in SLIDERS:
+            value = self.meshcat.GetSliderValue(slider.label)
+            if value != self._shown[slider.label]:
+                self._values[slider.label] = value
+                self._shown[slider.label] = value
+                moved = True
+        return moved
+
+    def _set_sliders(self, values: dict[str, float]) -> None:
+        self._values = dict(values)
+        for slider in SLIDERS:
+            self._shown[slider.label] = self.meshcat.SetSliderValue(slider.label,
+                                                                    values[slider.label])
+
+    def poll(self) -> list[str]:
+        """One step of the loop: reads the sliders and answers the buttons pressed since the
+        last poll (case, then learn, drop, save).  Returns what it did ("sliders", button
+        names)."""
+        done = ["sliders"] if self._read_sliders() else []
+        pressed = []
+        for name in self._buttons:
+            clicks = self.meshcat.GetButtonClicks(name)
+            if clicks > self._clicks[name]:
+                pressed.append(name)
+            self._clicks[name] = clicks
+        for name in pressed:
+            if name in CASE_BUTTONS:
+                self.select_case(CASE_BUTTONS[name])
+        if LEARN in pressed:
+            self.learn()
+        elif DROP in pressed:
+            self.drop()
+        if SAVE in pressed:
+            self.save()
+        return done + pressed
+
+    def select_case(self, case: str) -> None:
+        """Loads the named scenario (with the --config text and overrides) into the sliders."""
+        self._base = self._case_scenario(case)
+        self.case = case
+        self._set_sliders(slider_values(self._base))
+        self._show([f"{case} case loaded: press \"drop\""])
+
+    def drop(self) -> DropReport | None:
+        """Simulates the sliders' scenario at the accurate fidelity, replays it in the page and
+        shows its result (None, and the reason shown, when the sliders' values are invalid)."""
+        from drake_hopleg.trial.safety import safety_check
+        from drake_hopleg.trial.simulate import with_fidelity
+        from drake_hopleg.viz.playback import record_drop
+
+        start = time.perf_counter()
+        try:
+            config = with_fidelity(self.config, "accurate")
+        except ConfigError as err:
+            self._show(["invalid setting, no drop:", str(err)])
+            return None
+        recording = record_drop(config, meshcat=self.meshcat,
+                                frames_per_second=self.frames_per_second)
+        result = recording.result
+        verdict = safety_check(result, config)
+        lines = report_lines(result, verdict, label=f"{self.case} case")
+        wall = time.perf_counter() - start
+        lines.append(f"simulated and replayed in {wall:.2f} s")
+        self.report = DropReport(config=config, result=result, verdict=verdict,
+                                 lines=tuple(lines), wall_time=wall)
+        self._show(lines)
+        return self.report
+
+    def learn(self) -> DropReport | None:
+        """RLPF for `learn_trials` trials at the fast fidelity, the best candidates re-checked
+        at the accurate one (`learn_best_reflex`); sets the reflex sliders to the best reflex
+        and drops it."""
+        from drake_hopleg.landing.learn import learn_best_reflex
+
+        try:
+            config = self.config
+        except ConfigError as err:
+            self._show(["invalid setting, nothing learned:", str(err)])
+            return None
+        self._show([f"learning a reflex: {self.learn_trials} RLPF trials ..."])
+        try:
+            learned = learn_best_reflex(config, trials=self.learn_trials, seed=config.seed)
+        except ValueError as err:  # e.g. the scenario's own drop is broken
+            self._show(["no reflex learned:", str(err)])
+            return None
+        values = dict(self._values)
+        values.update(slider_values(learned.reflex.applied_to(config)))
+        self._set_sliders(values)
+        report = self.drop()
+        if report is not None:
+            self._show([f"learned in {learned.elapsed_s:.1f} s ({self.learn_trials} trials, "
+                        f"{learned.source}): {learned.reflex.describe()}", *report.lines])
+        return report
+
+    def save(self, path: str | Path | None = None) -> Path | None:
+        """Writes the sliders' scenario as YAML; ``hopleg drop --config FILE`` reproduces it."""
+        path = Path(path) if path is not None else self.save_path
+        try:
+            save_config(self.config, path)
+        except ConfigError as err:
+            self._show(["invalid setting, not saved:", str(err)])
+            return None
+        except OSError as err:
+            self._show([f"could not save {path}: {err.strerror}"])
+            return None
+        self._show([*self.lines[:12], f"saved {path}: hopleg drop --config {path}"])
+        return path
+
+    def run(self, *, duration: float | None = None, max_idle: float | None = None,
+            period: float = 0.05) -> str:
+        """Polls until Ctrl+C, or `duration` [s] has passed, or nothing happened (no slider
+        moved, no button pressed) for `max_idle` [s]; returns why it stopped."""
+        start = last = time.monotonic()
+        try:
+            while True:
+                if self.poll():
+                    last = time.monotonic()
+                now = time.monotonic()
+                if duration is not None and now - start >= duration:
+                    return "duration"
+                if max_idle is not None and now - last >= max_idle:
+                    return "idle"
+                time.sleep(period)
+        except KeyboardInterrupt:
+            return "interrupted"
+
+    def close(self) -> None:
+        """Removes the controls and the text pane and deletes the pane's files."""
+        self.meshcat.DeleteAddedControls()
+        self.meshcat.Delete(TEXT_PATH)
+        shutil.rmtree(self._folder, ignore_errors=True)
+
