@@ -334,6 +334,7 @@ class Explorer:
         self._overrides = tuple(overrides)
         self._folder = Path(tempfile.mkdtemp(prefix="hopleg_explorer_"))
         self.report: DropReport | None = None
+        self.learned = None  # the last LearnedReflex of "learn reflex (quick)"
         self.lines: list[str] = []
         self.case = case
         self._base = self._case_scenario(case)
@@ -456,6 +457,7 @@ class Explorer:
         except ValueError as err:  # e.g. the scenario's own drop is broken
             self._show(["no reflex learned:", str(err)])
             return None
+        self.learned = learned
         values = dict(self._values)
         values.update(slider_values(learned.reflex.applied_to(config)))
         self._set_sliders(values)
