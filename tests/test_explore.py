@@ -183,7 +183,7 @@ def test_learn_quick_is_bounded_and_sets_the_reflex(explorer: Explorer):
     assert explorer.config.reflex.theta_r == learned.theta_r
     assert explorer.config.reflex.t1 == pytest.approx(learned.t1, abs=1e-12)
     assert explorer.config.reflex.t2 == pytest.approx(learned.t2, abs=1e-12)
-    assert explorer.lines[0].startswith("learned in") and "10 trials" in explorer.lines[0]
+    assert explorer.lines[0].startswith("reflex learned in") and "10 RLPF" in explorer.lines[0]
     # The replayed drop is the learned reflex's, at the accurate fidelity.
     assert explorer.report.tau_max == simulate_drop(explorer.config).metrics.peak_link_torque
 

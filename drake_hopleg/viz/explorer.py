@@ -54,10 +54,10 @@ LEARN_TRIALS = 40  # RLPF trials of "learn reflex (quick)" (about 4 s at the fas
 FRAMES_PER_SECOND = 100.0  # recorded frames per simulated second of a "drop"
 TEXT_PATH = "/hopleg_explorer/text"  # meshcat path of the text pane
 # The text pane, in world metres on the x-z plane: above the torque chart of the playback.
-TEXT_X0, TEXT_Z0, TEXT_WIDTH, TEXT_HEIGHT = 0.42, 0.63, 0.92, 0.46
+TEXT_X0, TEXT_Z0, TEXT_WIDTH, TEXT_HEIGHT = 0.40, 0.63, 0.95, 0.48
 TEXT_Y = -0.25  # in front of the leg and the chart (the camera looks along +y)
-TEXT_PIXELS_PER_METRE = 1000.0
-TEXT_COLUMNS = 84  # longer lines are wrapped
+TEXT_PIXELS_PER_METRE = 800.0
+TEXT_COLUMNS = 80  # longer lines are wrapped
 
 # The sliders' derived (non-Scenario) quantities.
 T1_AFTER_IMPACT = "reflex.t1 - impact"
@@ -68,7 +68,8 @@ CASE_BUTTONS = {f"{case} case": case for case in CASES}
 
 @dataclass(frozen=True)
 class Slider:
-    """One slider: its label in the page (with the unit), what it sets and its physical span.
+    """One slider: its label in the page (short, with the unit: the page gives a label about
+    14 characters), what it sets and its physical span.
 
     Attributes:
         label: the name shown in the page (and passed to Meshcat).
@@ -85,14 +86,14 @@ class Slider:
 
 
 SLIDERS = (
-    Slider("drop height [m]", "drop.drop_height", 0.0, 0.5, 0.005),
-    Slider("Kh spring [N m/rad]", "transmission.stiffness", 100.0, 10000.0, 10.0),
-    Slider("Kp outer PD [N m/rad]", "controller.position_stiffness", 0.0, 4000.0, 10.0),
-    Slider("Kd outer PD [N m s/rad]", "controller.position_damping", 0.0, 50.0, 0.5),
-    Slider("reflex t1 - impact [s]", T1_AFTER_IMPACT, -0.2, 0.2, 0.001),
-    Slider("reflex duration [s]", DURATION, *DURATION_BOUNDS, 0.005),
-    Slider("reflex theta_r [rad]", "reflex.theta_r", *THETA_R_BOUNDS, 0.01),
-    Slider("current limit (0 off, 1 on)", "controller.current_limit_enabled", 0.0, 1.0, 1.0),
+    Slider("height [m]", "drop.drop_height", 0.0, 0.5, 0.005),
+    Slider("Kh [N m/rad]", "transmission.stiffness", 100.0, 10000.0, 10.0),
+    Slider("Kp [N m/rad]", "controller.position_stiffness", 0.0, 4000.0, 10.0),
+    Slider("Kd [N m s/rad]", "controller.position_damping", 0.0, 50.0, 0.5),
+    Slider("t1 - impact [s]", T1_AFTER_IMPACT, -0.2, 0.2, 0.001),
+    Slider("duration [s]", DURATION, *DURATION_BOUNDS, 0.005),
+    Slider("theta_r [rad]", "reflex.theta_r", *THETA_R_BOUNDS, 0.01),
+    Slider("current limit", "controller.current_limit_enabled", 0.0, 1.0, 1.0),  # 0 off, 1 on
 )
 
 
@@ -205,24 +206,28 @@ def report_lines(result, verdict, *, label: str) -> list[str]:
 
     config, m = result.config, result.metrics
     reflex = Reflex.from_config(config)
-    lines = [f"{label}: {reflex.describe()}, accurate fidelity"]
+    shape = reflex.describe()
+    if reflex.active:
+        after = 1e3 * (reflex.t1 - predicted_touchdown_time(config))
+        shape = f"reflex t1 {reflex.t1:.3f} s (impact {after:+.0f} ms), t2 {reflex.t2:.3f} s, " \
+                f"theta_r {reflex.theta_r:.3f} rad"
+    lines = [f"{label}, accurate fidelity: {shape}"]
     if m.failed:
         lines.append("UNSTABLE: no result for this setting")
         lines += [f"  {part.strip()}" for part in m.reason.split(";")]
         return lines
     margins = verdict.margins()
     N = config.transmission.gear_ratio
+    drive = "on" if config.controller.current_limit_enabled else "off"
     lines += [
-        f"tau* = {m.peak_link_torque:.1f} N m  (limit {verdict.link_torque_limit:g} N m, "
-        f"margin {100 * margins['link_torque']:+.0f} %)",
-        f"peak motor torque {verdict.peak_motor_torque:.3f} N m (motor side) = "
-        f"{N * verdict.peak_motor_torque:.0f} N m at the link  (limit "
-        f"{verdict.motor_torque_limit:g} N m, "
-        f"margin {100 * margins['motor_torque']:+.0f} %)",
-        f"peak current {verdict.peak_current:.1f} A  (limit {verdict.current_limit:g} A, "
-        f"margin {100 * margins['current']:+.0f} %)"
-        + ("" if config.controller.current_limit_enabled else ", limit off"),
-        f"peak GRF {m.sampled_peak_grf:.0f} N (sampled); impact {m.impact_time * 1e3:.1f} ms "
+        f"tau* = {m.peak_link_torque:.1f} N m   limit {verdict.link_torque_limit:g} N m   "
+        f"margin {100 * margins['link_torque']:+.1f} %",
+        f"motor torque {verdict.peak_motor_torque:.3f} N m ({N * verdict.peak_motor_torque:.0f}"
+        f" N m at the link)   limit {verdict.motor_torque_limit:g} N m   "
+        f"margin {100 * margins['motor_torque']:+.1f} %",
+        f"current {verdict.peak_current:.1f} A   limit {verdict.current_limit:g} A (clamp "
+        f"{drive})   margin {100 * margins['current']:+.1f} %",
+        f"peak GRF {m.sampled_peak_grf:.0f} N (sampled)   impact {m.impact_time * 1e3:.1f} ms "
         "after release",
         "SAFE landing" if verdict.safe else "UNSAFE: " + "; ".join(verdict.violations),
         chart_axes_text(result).replace("chart axes: ", "chart: "),
@@ -252,7 +257,7 @@ def _text_png(lines: list[str], path: Path, *, width_px: int, height_px: int) ->
     for k, (part, line) in enumerate(rows):
         bad = line.startswith(("UNSAFE", "UNSTABLE"))
         good = line.startswith("SAFE")
-        weight = "bold" if k == 0 or bad or good else "normal"
+        weight = "bold" if k == 0 or bad or good else "medium"
         color = (0.75, 0.05, 0.05) if bad else (0.05, 0.45, 0.1) if good else (0.0, 0.0, 0.0)
         figure.text(0.015, 1.0 - (k + 0.9) / slots, part, fontsize=size, family="sans-serif",
                     weight=weight, color=color, va="baseline")
@@ -463,8 +468,8 @@ class Explorer:
         self._set_sliders(values)
         report = self.drop()
         if report is not None:
-            self._show([f"learned in {learned.elapsed_s:.1f} s ({self.learn_trials} trials, "
-                        f"{learned.source}): {learned.reflex.describe()}", *report.lines])
+            self._show([f"reflex learned in {learned.elapsed_s:.1f} s: {self.learn_trials} RLPF "
+                        f"trials, {learned.source}", *report.lines])
         return report
 
     def save(self, path: str | Path | None = None) -> Path | None:
