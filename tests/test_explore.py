@@ -23,6 +23,7 @@ from pydrake.geometry import Meshcat
 
 from drake_hopleg.cli import drop as drop_command
 from drake_hopleg.cli.explore import main
+from drake_hopleg.landing.reflex import Reflex
 from drake_hopleg.scenario import ConfigError, load_scenario
 from drake_hopleg.trial.flight import predicted_touchdown_time
 from drake_hopleg.trial.simulate import simulate_drop
@@ -140,6 +141,13 @@ def test_slider_values_round_trip_a_scenario():
     assert again.reflex.t1 == pytest.approx(0.16, abs=1e-12)
     assert again.reflex.t2 == pytest.approx(0.3, abs=1e-12)
     assert (again.drop.drop_height, again.transmission.stiffness) == (0.12, 6000.0)
+    assert apply_slider_values(config, values) == config  # its own sliders: exactly itself
+    # A new drop height keeps the onset relative to the (new) predicted impact.
+    values[_label("drop.drop_height")] = 0.3
+    higher = apply_slider_values(config, values)
+    assert higher.reflex.t1 - predicted_touchdown_time(higher) == pytest.approx(
+        0.16 - predicted_touchdown_time(config), abs=1e-12)
+    assert higher.reflex.t2 - higher.reflex.t1 == pytest.approx(0.3 - 0.16, abs=1e-12)
 
 
 def test_an_unstable_setting_shows_the_failure_reason(tmp_path: Path):
@@ -180,9 +188,7 @@ def test_learn_quick_is_bounded_and_sets_the_reflex(explorer: Explorer):
     theta = meshcat.GetSliderValue(_label("reflex.theta_r"))
     assert theta > 0.0 and explorer.config.reflex.theta_r == pytest.approx(theta, abs=0.005)
     learned = explorer.learned.reflex  # the sliders stand for the exact learned reflex
-    assert explorer.config.reflex.theta_r == learned.theta_r
-    assert explorer.config.reflex.t1 == pytest.approx(learned.t1, abs=1e-12)
-    assert explorer.config.reflex.t2 == pytest.approx(learned.t2, abs=1e-12)
+    assert Reflex.from_config(explorer.config) == learned
     assert explorer.lines[0].startswith("reflex learned in") and "10 RLPF" in explorer.lines[0]
     # The replayed drop is the learned reflex's, at the accurate fidelity.
     assert explorer.report.tau_max == simulate_drop(explorer.config).metrics.peak_link_torque

@@ -35,6 +35,7 @@ import shutil
 import tempfile
 import textwrap
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -145,7 +146,9 @@ def apply_slider_values(base: Scenario, values: dict[str, float]) -> Scenario:
     """A validated copy of `base` with the slider `values` (label -> value) set.
 
     The reflex starts `T1_AFTER_IMPACT` after the predicted impact of the new drop height and
-    lasts `DURATION`; with a zero height or duration it is no reflex (0, 0, 0).
+    lasts `DURATION`; with theta_r = 0 or a zero duration it is no reflex (0, 0, 0).  When the
+    reflex sliders and the drop height are those of `base`, its reflex is kept as it is (no
+    round-off in t1, t2).
 
     Raises:
         ConfigError: a value outside its field's allowed range, naming the field.
@@ -163,7 +166,12 @@ def apply_slider_values(base: Scenario, values: dict[str, float]) -> Scenario:
     offset = by_field.get(T1_AFTER_IMPACT, shape[_label(T1_AFTER_IMPACT)])
     duration = by_field.get(DURATION, shape[_label(DURATION)])
     theta_r = config.reflex.theta_r
-    if theta_r != 0.0 and duration > 0.0:
+    unchanged = (offset, duration, theta_r, config.drop.drop_height) == (
+        shape[_label(T1_AFTER_IMPACT)], shape[_label(DURATION)], base.reflex.theta_r,
+        base.drop.drop_height)
+    if unchanged and Reflex.from_config(base).active:
+        config.reflex.t1, config.reflex.t2 = base.reflex.t1, base.reflex.t2
+    elif theta_r != 0.0 and duration > 0.0:
         t1 = max(0.0, predicted_touchdown_time(config) + offset)
         config.reflex.t1, config.reflex.t2 = t1, t1 + duration
     else:
@@ -321,7 +329,7 @@ class Explorer:
     """
 
     def __init__(self, meshcat, *, case: str = "compliant", config_text: str | None = None,
-                 overrides: tuple[str, ...] | list[str] = (),
+                 overrides: Sequence[str] = (),
                  save_path: str | Path = "explorer_scenario.yaml",
                  learn_trials: int = LEARN_TRIALS,
                  frames_per_second: float = FRAMES_PER_SECOND):
@@ -463,9 +471,8 @@ class Explorer:
             self._show(["no reflex learned:", str(err)])
             return None
         self.learned = learned
-        values = dict(self._values)
-        values.update(slider_values(learned.reflex.applied_to(config)))
-        self._set_sliders(values)
+        self._base = learned.reflex.applied_to(config)  # the sliders stand for it exactly
+        self._set_sliders(slider_values(self._base))
         report = self.drop()
         if report is not None:
             self._show([f"reflex learned in {learned.elapsed_s:.1f} s: {self.learn_trials} RLPF "
