@@ -18,7 +18,7 @@ and answers them from `poll()`, one step of the loop `run()` repeats:
 of |link torque| and |motor torque| against their limits); the result (tau*, the peak motor
 torque and current with their limits and margins from `trial.safety.safety_check`, the sampled
 peak GRF, safe or unsafe) is written into the page as text.  Meshcat draws no text, so the text
-is rendered to a PNG (matplotlib, Agg) and shown as the texture of a flat OBJ mesh beside the
+is rendered to a PNG (matplotlib, Agg) and shown as the texture of a flat OBJ mesh above the
 chart (`show_text`).  A failed drop (`trial.metrics.PhysicsCheck`: diverged, a limit cycle, the
 foot through the ground...) shows its reason instead of a result.  "learn reflex (quick)" runs
 RLPF for `LEARN_TRIALS` trials at the fast fidelity with the accurate re-check
