@@ -28,6 +28,7 @@ from drake_hopleg.scenario import ConfigError, load_scenario
 from drake_hopleg.trial.flight import predicted_touchdown_time
 from drake_hopleg.trial.simulate import simulate_drop
 from drake_hopleg.viz.explorer import (
+    CHART_LABELS_PATH,
     DROP,
     LEARN,
     SAVE,
@@ -103,6 +104,8 @@ def test_drop_reports_the_tau_of_simulate_drop_and_the_saved_yaml_reproduces_it(
     assert f"tau* = {tau:.1f} N m" in explorer.lines[1]  # the text in the page
     assert any(line.startswith(("SAFE", "UNSAFE")) for line in explorer.lines)
     assert report.wall_time < 30.0
+    for label in ("time", "torque", "link_limit", "motor_limit"):  # the chart's axes, limits
+        assert meshcat.HasPath(f"{CHART_LABELS_PATH}/{label}")
 
     press(meshcat, SAVE)
     assert explorer.poll() == [SAVE]
@@ -260,3 +263,29 @@ def test_browser_shows_the_sliders_and_the_leg(explorer: Explorer, tmp_path: Pat
     for name, region, least in (("leg", leg_region, 0.03), ("text", text_region, 0.3)):
         drawn = np.any(np.abs(region - background) > 0.1, axis=-1).mean()
         assert drawn > least, f"only {drawn:.2%} of the {name} region is drawn"
+
+
+def test_scene_text_draws_the_lines_and_the_emphasis(tmp_path: Path):
+    import matplotlib.image
+
+    from drake_hopleg.viz.scene_text import show_label, show_text
+
+    meshcat = Meshcat(port=0)
+    obj = show_text(meshcat, ["title", "plain line", "UNSAFE: red line"], folder=tmp_path,
+                    path="/text", x0=0.0, z0=0.0, width=0.8, height=0.4, y=-0.1,
+                    emphasis={"UNSAFE": (0.8, 0.0, 0.0)})
+    assert meshcat.HasPath("/text") and obj.is_file()
+    assert "map_Ke" in obj.with_suffix(".mtl").read_text(encoding="utf-8")
+    rgb = matplotlib.image.imread(obj.with_suffix(".png"))[..., :3]
+    assert rgb.shape[:2] == (320, 640)  # 800 px per metre
+    ink = np.all(rgb < 0.3, axis=-1).mean()
+    red = ((rgb[..., 0] > 0.6) & (rgb[..., 1] < 0.3) & (rgb[..., 2] < 0.3)).mean()
+    assert 0.002 < ink < 0.2 and 0.0005 < red < 0.1
+    show_text(meshcat, ["again"], folder=tmp_path, path="/text", x0=0.0, z0=0.0, width=0.8,
+              height=0.4, y=-0.1)
+    assert len(list(tmp_path.glob("text_*.png"))) == 1  # the older pane's files are gone
+    show_label(meshcat, "/label", "0.5 s", folder=tmp_path, x=1.0, z=0.0, height=0.03,
+               align="right", y=-0.1)
+    assert meshcat.HasPath("/label")
+    mtl = next(tmp_path.glob("label_*.mtl")).read_text(encoding="utf-8")
+    assert "map_d" in mtl  # the text is the alpha map: no background over the chart

@@ -19,9 +19,10 @@ of |link torque| and |motor torque| against their limits); the result (tau*, the
 torque and current with their limits and margins from `trial.safety.safety_check`, the sampled
 peak GRF, safe or unsafe) is written into the page as text.  Meshcat draws no text, so the text
 is rendered to a PNG (matplotlib, Agg) and shown as the texture of a flat OBJ mesh above the
-chart (`show_text`).  A failed drop (`trial.metrics.PhysicsCheck`: diverged, a limit cycle, the
-foot through the ground...) shows its reason instead of a result.  "learn reflex (quick)" runs
-RLPF for `LEARN_TRIALS` trials at the fast fidelity with the accurate re-check
+chart (`drake_hopleg.viz.scene_text`); the chart's axes and limit lines get labels with their
+units (`show_chart_labels`).  A failed drop (`trial.metrics.PhysicsCheck`: diverged, a limit
+cycle, the foot through the ground...) shows its reason instead of a result.  "learn reflex
+(quick)" runs RLPF for `LEARN_TRIALS` trials at the fast fidelity with the accurate re-check
 (`landing.learn.learn_best_reflex`; a fixed budget, a few seconds), sets the reflex sliders to
 the best reflex and drops it.  "save scenario" writes the scenario as YAML (`save_config`):
 ``hopleg drop --config FILE`` reproduces the drop (the same tau*).
@@ -33,7 +34,6 @@ import copy
 import dataclasses
 import shutil
 import tempfile
-import textwrap
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -50,6 +50,7 @@ from drake_hopleg.scenario import (
     validate,
 )
 from drake_hopleg.trial.flight import predicted_touchdown_time
+from drake_hopleg.viz.scene_text import show_label, show_text
 
 LEARN_TRIALS = 40  # RLPF trials of "learn reflex (quick)" (about 4 s at the fast fidelity)
 FRAMES_PER_SECOND = 100.0  # recorded frames per simulated second of a "drop"
@@ -57,8 +58,11 @@ TEXT_PATH = "/hopleg_explorer/text"  # meshcat path of the text pane
 # The text pane, in world metres on the x-z plane: above the torque chart of the playback.
 TEXT_X0, TEXT_Z0, TEXT_WIDTH, TEXT_HEIGHT = 0.40, 0.63, 0.95, 0.48
 TEXT_Y = -0.25  # in front of the leg and the chart (the camera looks along +y)
-TEXT_PIXELS_PER_METRE = 800.0
-TEXT_COLUMNS = 80  # longer lines are wrapped
+# Lines of the text pane drawn bold in a colour: the verdict.
+VERDICT_COLORS = {"UNSAFE": (0.75, 0.05, 0.05), "UNSTABLE": (0.75, 0.05, 0.05),
+                  "SAFE": (0.05, 0.45, 0.1)}
+CHART_LABELS_PATH = "/hopleg_explorer/chart_labels"  # meshcat path of the chart's labels
+CHART_LABEL_Y = -0.22  # between the chart (-0.2) and the camera
 
 # The sliders' derived (non-Scenario) quantities.
 T1_AFTER_IMPACT = "reflex.t1 - impact"
@@ -210,8 +214,6 @@ class DropReport:
 def report_lines(result, verdict, *, label: str) -> list[str]:
     """The text of a drop: tau*, motor torque, current and GRF, safe or unsafe with the margins
     (or the failure reason when the drop failed)."""
-    from drake_hopleg.viz.playback import chart_axes_text
-
     config, m = result.config, result.metrics
     reflex = Reflex.from_config(config)
     shape = reflex.describe()
@@ -238,78 +240,47 @@ def report_lines(result, verdict, *, label: str) -> list[str]:
         f"peak GRF {m.sampled_peak_grf:.0f} N (sampled)   impact {m.impact_time * 1e3:.1f} ms "
         "after release",
         "SAFE landing" if verdict.safe else "UNSAFE: " + "; ".join(verdict.violations),
-        chart_axes_text(result).replace("chart axes: ", "chart: "),
-        "blue |link torque|, orange |motor torque| at the link; thin lines: their limits",
+        "chart: blue |link torque|, orange |motor torque| at the link; thin lines: their "
+        "limits; grey line: impact",
     ]
     return lines
 
 
-def _text_png(lines: list[str], path: Path, *, width_px: int, height_px: int) -> None:
-    """Renders `lines` (long ones wrapped) into a PNG of width_px x height_px (matplotlib,
-    Agg); the font is as large as the longest line and the number of lines allow."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
+def show_chart_labels(meshcat, result, *, folder: Path) -> None:
+    """Names the playback's torque chart in the scene: the time axis (0 to the horizon, time
+    since release [s]), the torque axis (|torque| [N m] and its top value) and the two limit
+    lines (link torque limit, motor limit at the link) in their colours."""
+    from drake_hopleg.trial.safety import motor_limit_at_link
+    from drake_hopleg.viz.playback import (
+        CHART_HEIGHT,
+        CHART_WIDTH,
+        CHART_X0,
+        CHART_Z0,
+        LINK_COLOR,
+        MOTOR_COLOR,
+        _chart_scale,
+    )
 
-    rows = []
-    for line in lines:
-        parts = textwrap.wrap(line, TEXT_COLUMNS, subsequent_indent="    ") or [""]
-        rows += [(part, line) for part in parts]
-    dpi = 100.0
-    figure = Figure(figsize=(width_px / dpi, height_px / dpi), dpi=dpi,
-                    facecolor=(1.0, 1.0, 1.0))
-    FigureCanvasAgg(figure)
-    slots = max(len(rows), 8) + 0.5
-    longest = max(len(part) for part, _ in rows)
-    # A line is ~1.5 font sizes high; a character ~0.6 font sizes wide [pt = px 72 / dpi].
-    size = min(height_px / slots / 1.5, 0.96 * width_px / max(longest, 40) / 0.6) * 72.0 / dpi
-    for k, (part, line) in enumerate(rows):
-        bad = line.startswith(("UNSAFE", "UNSTABLE"))
-        good = line.startswith("SAFE")
-        weight = "bold" if k == 0 or bad or good else "medium"
-        color = (0.75, 0.05, 0.05) if bad else (0.05, 0.45, 0.1) if good else (0.0, 0.0, 0.0)
-        figure.text(0.015, 1.0 - (k + 0.9) / slots, part, fontsize=size, family="sans-serif",
-                    weight=weight, color=color, va="baseline")
-    figure.savefig(path, dpi=dpi, facecolor=figure.get_facecolor())
-
-
-def show_text(meshcat, lines: list[str], *, folder: Path, path: str = TEXT_PATH,
-              x0: float = TEXT_X0, z0: float = TEXT_Z0, width: float = TEXT_WIDTH,
-              height: float = TEXT_HEIGHT, y: float = TEXT_Y) -> Path:
-    """Shows `lines` in the page: a PNG of the text on a flat OBJ rectangle facing the camera.
-
-    Args:
-        meshcat: the Meshcat.
-        lines: the text, one entry per line.
-        folder: where the mesh, material and texture files are written.
-        path: the Meshcat path of the pane.
-        x0, z0, width, height: the rectangle on the x-z plane [m].
-        y: its depth [m] (the camera looks along +y).
-
-    Returns:
-        the OBJ file shown.
-    """
-    from pydrake.geometry import Mesh
-
-    folder.mkdir(parents=True, exist_ok=True)
-    stem = f"text_{time.monotonic_ns()}"  # a new name each time: no stale texture in a browser
-    _text_png(list(lines), folder / f"{stem}.png",
-              width_px=int(TEXT_PIXELS_PER_METRE * width),
-              height_px=int(TEXT_PIXELS_PER_METRE * height))
-    # Unlit: the texture is the emissive map of a black material, so the lights do not shade it.
-    (folder / f"{stem}.mtl").write_text(
-        f"newmtl text\nKa 0 0 0\nKd 0 0 0\nKs 0 0 0\nKe 1 1 1\nmap_Ke {stem}.png\n",
-        encoding="utf-8")
-    x1, z1 = x0 + width, z0 + height
-    (folder / f"{stem}.obj").write_text(
-        f"mtllib {stem}.mtl\n"
-        f"v {x0} {y} {z0}\nv {x1} {y} {z0}\nv {x1} {y} {z1}\nv {x0} {y} {z1}\n"
-        "vt 0 0\nvt 1 0\nvt 1 1\nvt 0 1\nvn 0 -1 0\nusemtl text\n"
-        "f 1/1/1 2/2/1 3/3/1\nf 1/1/1 3/3/1 4/4/1\n", encoding="utf-8")
-    meshcat.SetObject(path, Mesh(str(folder / f"{stem}.obj")))
-    for old in folder.glob("text_*"):
-        if not old.name.startswith(stem):
-            old.unlink(missing_ok=True)
-    return folder / f"{stem}.obj"
+    config = result.config
+    scale = _chart_scale(result)  # m of chart per N m: the playback's own
+    size = 0.028
+    x1 = CHART_X0 + CHART_WIDTH
+    below = CHART_Z0 - size - 0.008
+    labels = [
+        ("t0", "0", CHART_X0, below, "center", (0.1, 0.1, 0.1)),
+        ("t1", f"{config.drop.horizon:g} s", x1, below, "center", (0.1, 0.1, 0.1)),
+        ("time", "time since release [s]", CHART_X0 + 0.5 * CHART_WIDTH, below, "center",
+         (0.1, 0.1, 0.1)),
+        ("torque", f"|torque| [N m], 0 to {CHART_HEIGHT / scale:.0f}", CHART_X0 + 0.01,
+         CHART_Z0 + CHART_HEIGHT - size - 0.004, "left", (0.1, 0.1, 0.1)),
+        ("link_limit", f"link torque limit {config.safety.link_torque_limit:g} N m", x1,
+         CHART_Z0 + scale * config.safety.link_torque_limit + 0.004, "right", LINK_COLOR),
+        ("motor_limit", f"motor limit {motor_limit_at_link(config):g} N m at the link", x1,
+         CHART_Z0 + scale * motor_limit_at_link(config) + 0.004, "right", MOTOR_COLOR),
+    ]
+    for name, text, x, z, align, color in labels:
+        show_label(meshcat, f"{CHART_LABELS_PATH}/{name}", text, folder=folder, x=x, z=z,
+                   height=size, color=color, align=align, y=CHART_LABEL_Y)
 
 
 class Explorer:
@@ -370,7 +341,9 @@ class Explorer:
 
     def _show(self, lines: list[str]) -> None:
         self.lines = list(lines)
-        show_text(self.meshcat, self.lines, folder=self._folder)
+        show_text(self.meshcat, self.lines, folder=self._folder, path=TEXT_PATH, x0=TEXT_X0,
+                  z0=TEXT_Z0, width=TEXT_WIDTH, height=TEXT_HEIGHT, y=TEXT_Y,
+                  emphasis=VERDICT_COLORS)
 
     @property
     def config(self) -> Scenario:
@@ -450,6 +423,7 @@ class Explorer:
         lines.append(f"simulated and replayed in {wall:.2f} s")
         self.report = DropReport(config=config, result=result, verdict=verdict,
                                  lines=tuple(lines), wall_time=wall)
+        show_chart_labels(self.meshcat, result, folder=self._folder)
         self._show(lines)
         return self.report
 
@@ -515,5 +489,6 @@ class Explorer:
         """Removes the controls and the text pane and deletes the pane's files."""
         self.meshcat.DeleteAddedControls()
         self.meshcat.Delete(TEXT_PATH)
+        self.meshcat.Delete(CHART_LABELS_PATH)
         shutil.rmtree(self._folder, ignore_errors=True)
 
