@@ -42,7 +42,7 @@ def _text_png(lines: list[str], path: Path, *, width_px: int, height_px: int,
     size = min(height_px / slots / 1.5, 0.96 * width_px / max(longest, 40) / 0.6) * 72.0 / dpi
     for k, (part, line) in enumerate(rows):
         key = next((key for key in emphasis if line.startswith(key)), None)
-        weight = "bold" if k == 0 or key is not None else "medium"
+        weight = "bold" if k == 0 or key is not None else "normal"
         color = emphasis[key] if key is not None else (0.0, 0.0, 0.0)
         figure.text(0.015, 1.0 - (k + 0.9) / slots, part, fontsize=size, family="sans-serif",
                     weight=weight, color=color, va="baseline")
@@ -126,7 +126,7 @@ def show_label(meshcat, path: str, text: str, *, folder: Path, x: float, z: floa
                     facecolor=(0.0, 0.0, 0.0))
     FigureCanvasAgg(figure)
     figure.text(0.5 * 0.4 / (0.55 * len(text) + 0.4), 0.25, text, color=(1.0, 1.0, 1.0),
-                fontsize=0.62 * height_px * 0.72, family="sans-serif", weight="medium")
+                fontsize=0.62 * height_px * 0.72, family="sans-serif", weight="normal")
     stem = f"label_{path.strip('/').replace('/', '_')}_{time.monotonic_ns()}"
     figure.savefig(folder / f"{stem}.png", dpi=100.0, facecolor=(0.0, 0.0, 0.0))
     r, g, b = color
