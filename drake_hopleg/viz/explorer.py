@@ -258,11 +258,11 @@ def show_chart_labels(meshcat, result, *, folder: Path) -> None:
         CHART_Z0,
         LINK_COLOR,
         MOTOR_COLOR,
-        _chart_scale,
+        chart_scale,
     )
 
     config = result.config
-    scale = _chart_scale(result)  # m of chart per N m: the playback's own
+    scale = chart_scale(result)  # m of chart per N m: the playback's own
     size = 0.028
     x1 = CHART_X0 + CHART_WIDTH
     below = CHART_Z0 - size - 0.008

@@ -71,7 +71,7 @@ def _rgba(color: tuple[float, float, float], alpha: float = 1.0):
     return Rgba(*color, alpha)
 
 
-def _chart_scale(result) -> float:
+def chart_scale(result) -> float:
     """Metres of chart height per N m: the largest of the peaks and the limits fills 90 %."""
     config, metrics = result.config, result.metrics
     top = max(config.safety.link_torque_limit, motor_limit_at_link(config),
@@ -87,7 +87,7 @@ def _draw_static(meshcat, result) -> None:
 
     config, series = result.config, result.series
     horizon = config.drop.horizon
-    scale = _chart_scale(result)
+    scale = chart_scale(result)
     meshcat.Delete(OVERLAY_PATH)
     # The ground is a half space, which Meshcat does not draw: a thin slab stands in for it.
     meshcat.SetObject(f"{OVERLAY_PATH}/ground", Box(6.0, 0.4, 0.02), _rgba((0.55, 0.45, 0.35)))
@@ -129,7 +129,7 @@ def _animate_chart(meshcat, result, times: np.ndarray) -> None:
     from pydrake.math import RigidTransform
 
     config, series = result.config, result.series
-    scale = _chart_scale(result)
+    scale = chart_scale(result)
     link = np.interp(times, series.time, np.abs(series.link_torque))
     motor = np.interp(times, series.time, np.abs(series.motor_torque_reflected))
     for t, tau, tau_m in zip(times, link, motor, strict=True):
@@ -238,7 +238,7 @@ def describe(result, *, label: str = "") -> list[str]:
 
 def chart_axes_text(result) -> str:
     """The torque chart's axes with their units and spans (Meshcat draws no text)."""
-    top = CHART_HEIGHT / _chart_scale(result)
+    top = CHART_HEIGHT / chart_scale(result)
     return (f"chart axes: time since release [s] from 0 to {result.config.drop.horizon:g} s "
             f"(across), |torque| [N m] from 0 to {top:.0f} N m (up)")
 
