@@ -1,7 +1,9 @@
 """The paper's claims (Sec. V-VII) checked against this model: claims.csv, claims.md, claims.json,
 the per-seed table seeds.csv and a short summary.md.
 
-Every value is computed here from simulations, never typed in.  For each case (compliant,
+Every value is computed here from simulations, never typed in, on the answer's drive
+(drake_hopleg.trial.safety.ANSWER_DRIVE: the current-limited drive; --set all.controller.
+current_limit_enabled=false gives the paper's).  For each case (compliant,
 rigid) and each of --seeds learning seeds: the best timed reflex (it may anticipate the
 predicted impact) and the best reflex *without prediction*, started by the detected impact (the
 foot contact sensor: trigger "contact"), each learned with RLPF (fast fidelity, the best
@@ -56,6 +58,7 @@ from drake_hopleg.landing.learn import obtain_reflex
 from drake_hopleg.landing.reflex import NO_REFLEX, LearnedReflex
 from drake_hopleg.results import atomic_write_json, atomic_write_text, write_table_csv
 from drake_hopleg.scenario import CASES, Scenario, case_overrides, load_scenario, validate
+from drake_hopleg.trial.safety import ANSWER_DRIVE, drive_label, drive_record
 from drake_hopleg.trial.simulate import simulate_drop
 
 
@@ -125,7 +128,8 @@ def run(argv: Sequence[str] | None = None) -> dict[str, Path]:
     evidence = {}
     with study.learning_pool(args.workers) as executor:
         for case in CASES:
-            config = load_scenario(case, overrides=[*overrides[case], *quick_horizon])
+            config = load_scenario(case, overrides=[ANSWER_DRIVE.override, *overrides[case],
+                                                    *quick_horizon])
             detected = with_trigger(config, DETECTED_TRIGGER)
             best = {s: seed_reflex(args, case, config, seed=s, trials=trials,
                                    executor=executor) for s in seeds}
@@ -138,7 +142,8 @@ def run(argv: Sequence[str] | None = None) -> dict[str, Path]:
             f"{case}, {label}": (place(e.config, case), reflex)
             for case, e in evidence.items()
             for label, reflex in (("no reflex", NO_REFLEX), ("best reflex", e.best.reflex))}))
-    base = load_scenario("compliant", overrides=[*overrides["compliant"], *quick_horizon])
+    base = load_scenario("compliant", overrides=[ANSWER_DRIVE.override,
+                                                 *overrides["compliant"], *quick_horizon])
     impact_rows = impact_time_rows(base, heights=(0.1, 0.2), height_error=0.01)
     detection = detect(base, args.detection_height)
     pad_detection = detect(on_soft_pad(base, "compliant"), args.detection_height)
@@ -149,14 +154,16 @@ def run(argv: Sequence[str] | None = None) -> dict[str, Path]:
         detection=detection.as_dict(), pad_detection=pad_detection.as_dict(),
         soft_pad_scenarios=SOFT_PAD_SCENARIOS, overrides=args.overrides, trials=trials,
         seed=args.seed, seeds=list(seeds), detected_trigger=DETECTED_TRIGGER,
-        quick=bool(args.quick), significant=args.significant,
+        quick=bool(args.quick), significant=args.significant, **drive_record(base),
         elapsed_s=time.perf_counter() - start))
     rows = evaluate_claims(evidence["compliant"], evidence["rigid"], impact_rows=impact_rows,
                            detection=detection, pad_detection=pad_detection, grounds=grounds,
                            significant=args.significant)
     note = (f"Graded over {n_seeds} learning seed{'s' if n_seeds != 1 else ''} ({trials} RLPF "
             f"trials each): {rule_text(args.significant)}.  \"Without prediction\" is the "
-            f"reflex started by the detected impact ({DETECTED_TRIGGER} sensor).")
+            f"reflex started by the detected impact ({DETECTED_TRIGGER} sensor).  Every run "
+            f"uses the answer's drive, {drive_label(base)} (the drive rule: the `drive` "
+            f"stage).")
     paths = write_claims(out, rows, title="Claims of Dallali et al. (2014) checked against "
                                           "this model", note=note)
     paths["evidence"] = out / "evidence.json"

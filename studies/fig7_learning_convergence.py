@@ -10,7 +10,9 @@ Independent runs execute in parallel on --workers processes (each run is serial 
 so the records equal those of `hopleg learn --batch 1` with the same seed).  The runs explore at
 the fast fidelity; then, per case, the best distinct trials and modes of all its runs are
 simulated again at the accurate fidelity (`drake_hopleg.landing.recheck`, --recheck) and the
-accurate best is the case's reflex.  Writes into --out, raw data first: fig7_trials.csv (every
+accurate best is the case's reflex.  The paper's drive and reward (the drive rule,
+drake_hopleg.trial.safety.DRIVE_RULE_TEXT; the drive is named in the titles and the JSON).
+Writes into --out, raw data first: fig7_trials.csv (every
 trial of every run, fast), fig7_rechecked_<case>.csv (the re-checked candidates at both
 fidelities), fig7_runs.json (settings, the best of each run at fast, the re-checked best of each
 case), best_reflex_compliant.yaml and best_reflex_rigid.yaml (the accurate best of each case;
@@ -37,6 +39,8 @@ from drake_hopleg.landing.objective import LEG_RLPF_BETA, LEG_RLPF_WEIGHTING
 from drake_hopleg.landing.recheck import RECHECK_TOP
 from drake_hopleg.landing.reflex import Reflex
 from drake_hopleg.results import atomic_write_json, atomic_write_text
+from drake_hopleg.scenario import load_scenario
+from drake_hopleg.trial.safety import drive_label, drive_record
 
 CASES = ("compliant", "rigid")
 METHODS = ("rlpf", "random", "power", "cmaes")
@@ -119,7 +123,8 @@ def _simulate(args: argparse.Namespace) -> None:
         best_reflex[case] = dict(checked.best_summary(), run=checked.best.run,
                                  recheck=checked.summary())
     atomic_write_json(args.out / "fig7_runs.json", {
-        "figure": "Fig. 7", "quick": args.quick, "sizes": sizes, "weighting": args.weighting,
+        "figure": "Fig. 7", **drive_record(objectives["rigid"].config()), "quick": args.quick,
+        "sizes": sizes, "weighting": args.weighting,
         "wall_s": wall, "drops": total, "recheck_wall_s": recheck_wall, "runs": runs,
         "best_reflex": best_reflex})
     print(f"simulated {total} drops in {wall:.1f} s ({total / wall:.1f} drops/s); re-checked "
@@ -168,7 +173,9 @@ def _plot(out: Path) -> None:
         ax.set_ylabel(r"reward $r = e^{-0.001\,\tau^*}$ [-]")
         ax.grid(True, alpha=0.3)
         ax.legend(loc="lower right", fontsize=8)
-    fig.suptitle("Fig. 7: learning convergence of the landing reflex (RLPF)")
+    drive = drive_label(load_scenario("rigid"))
+    fig.suptitle(f"Fig. 7: learning convergence of the landing reflex (RLPF), the paper's "
+                 f"reward\n{drive}")
     study.finish_figure(fig, out, "fig7_learning_convergence", dpi=150, tight=False)
 
     fig, ax = plt.subplots(figsize=(7.5, 4.5), layout="constrained")
@@ -187,7 +194,7 @@ def _plot(out: Path) -> None:
     ax.set_xlabel("trial [-]")
     ax.set_ylabel("best reward so far [-]")
     ax.set_title("Fig. 7 (companion): RLPF vs baselines, rigid case, same budget\n"
-                 "median over seeds, band = min to max")
+                 f"median over seeds, band = min to max; {drive}", fontsize=9)
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(loc="lower right", fontsize=8)
     study.finish_figure(fig, out, "fig7_optimizer_comparison", dpi=150, tight=False)

@@ -14,7 +14,10 @@ touchdown) is marked.  Every title quotes only what its panel shows.
 
 The reflexes are read from --reflex-dir (best_reflex_compliant.yaml, best_reflex_rigid.yaml,
 e.g. written by fig7_learning_convergence) or learned here with RLPF (500 trials; --quick: 24).
-The reflexes used are saved as YAML, the time series (NPZ) and metrics (JSON) before plotting.
+The figures keep the paper's unlimited drive (the drive rule,
+drake_hopleg.trial.safety.DRIVE_RULE_TEXT); the drive is named in every title and in
+landings.json.  The reflexes used are saved as YAML, the time series (NPZ) and metrics
+(JSON) before plotting.
 """
 
 from __future__ import annotations
@@ -33,7 +36,7 @@ from drake_hopleg.landing.reflex import NO_REFLEX, Reflex
 from drake_hopleg.results import atomic_save_npz, atomic_write_json
 from drake_hopleg.scenario import load_scenario
 from drake_hopleg.trial.metrics import metrics_dict
-from drake_hopleg.trial.safety import motor_limit_at_link
+from drake_hopleg.trial.safety import drive_record, motor_limit_at_link
 from drake_hopleg.trial.simulate import simulate_drop
 
 FIGURE = {"compliant": 8, "rigid": 9}
@@ -152,7 +155,9 @@ def plot_case(case: str, data: dict, meta: dict, out: Path) -> list[Path]:
     axes[3, 0].legend(fontsize=7, loc="upper right")
     fig.suptitle(f"Fig. {FIGURE[case]}: landing of the {case} leg "
                  f"(Kh = {info['stiffness']:g} N m/rad, Kp = {info['kp']:g} N m/rad, "
-                 f"h = {info['drop_height']:g} m)")
+                 f"h = {info['drop_height']:g} m)"
+                 + (f"\n{info['drive_label']}; the drive-protecting result: the drive stage"
+                    if "drive_label" in info else ""))
     return study.finish_figure(fig, out, f"fig{FIGURE[case]}_{case}_landing", dpi=130)
 
 
@@ -197,7 +202,8 @@ def run(argv: Sequence[str] | None = None) -> dict[str, Path]:
                 kp=config.controller.position_stiffness, kd=config.controller.position_damping,
                 drop_height=config.drop.drop_height,
                 link_torque_limit=config.safety.link_torque_limit,
-                motor_torque_limit_at_link=motor_limit_at_link(config))
+                motor_torque_limit_at_link=motor_limit_at_link(config),
+                **drive_record(config))
             m = result["metrics"]
             none, best = m["none"]["grf"], m["best"]["grf"]
             print(f"{case}: reflex {reflex.reflex.describe()} ({reflex.source}); tau* "

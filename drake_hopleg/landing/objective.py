@@ -22,6 +22,18 @@ per-process cache), then reuses it for every trial.  `make_rollout_executor` mak
 fork), and the factory's initializer builds it in any worker that did not inherit it (a pool
 worker started later, a Dask worker).
 
+Reward rules (`REWARD_RULES`, the objective's `reward_rule`):
+
+- ``"paper"`` (default, Fig. 7): r = exp(-c tau*), whatever the motor does.
+- ``"drive-protecting"``: the three limits of `trial.safety.safety_check` (link torque, motor
+  torque N Kt i, current) are constraints.  A landing inside all three scores the paper's
+  r = exp(-c tau*), which is above exp(-c tau_limit) since tau* < tau_limit; a landing outside
+  any scores exp(-c tau_limit) exp(-v), v = the summed relative excess over the limits
+  (`SafetyVerdict.violation`), so it is never scored above a landing inside, and the less it
+  violates the higher it scores: the learner is pushed back towards the limits.  Its records
+  also hold the peak current, the violation, ``safe`` and ``drive_inside`` (both drive limits
+  hold).
+
 A drop that fails (diverged, leg collapsed, foot through the ground, no touchdown, or parameters
 the configuration rejects) returns reward 0 and failed True with its reason; the learning runner
 records it as a failed trial.  Unexpected exceptions propagate, so that the runner retries the
@@ -49,9 +61,13 @@ from drake_hopleg.scenario import (
     config_to_yaml,
     load_scenario,
 )
+from drake_hopleg.trial.safety import SafetyVerdict, safety_check
 
 __all__ = [
+    "DRIVE_PROTECTING",
     "EXPLORATION_FIDELITY",
+    "PAPER_REWARD",
+    "REWARD_RULES",
     "DropObjective",
     "LearningJob",
     "make_rollout_executor",
@@ -69,6 +85,18 @@ _TRIAL_CONFIGS: dict[tuple[str, str], Scenario] = {}
 # than "accurate" and up to 4 % off in tau* near an optimum; what is reported is re-checked at
 # "accurate" (`landing.recheck`).
 EXPLORATION_FIDELITY = "fast"
+
+
+PAPER_REWARD, DRIVE_PROTECTING = "paper", "drive-protecting"
+REWARD_RULES = (PAPER_REWARD, DRIVE_PROTECTING)
+
+
+def drive_protecting_reward(verdict: SafetyVerdict, *, scale: float) -> float:
+    """The drive-protecting reward of one landing (module doc): exp(-c tau*) inside all three
+    limits, else exp(-c tau_limit) exp(-violation); `scale` = c [1/(N m)]."""
+    if verdict.safe:
+        return math.exp(-scale * verdict.peak_link_torque)
+    return math.exp(-scale * verdict.link_torque_limit) * math.exp(-verdict.violation)
 
 
 # RLPF's weights on the leg.  The rewards exp(-0.001 tau*) of this leg lie in about 0.6-0.9, so
@@ -89,7 +117,8 @@ class DropObjective:
     """The learning objective: one drop with the reflex of the given parameters.
 
     The reward is the paper's r = exp(-c tau*) (tau* = peak |link torque| [N m], c =
-    config.reward.scale); failed drops get r = 0.
+    config.reward.scale), or with reward_rule "drive-protecting" the same subject to the three
+    safety limits (module doc); failed drops get r = 0.
 
     Args:
         case: a label for the configuration (the named case it was derived from, e.g. "rigid");
@@ -98,28 +127,37 @@ class DropObjective:
             cheaply and compare exactly, so resume checks notice a changed configuration.
         fidelity: the fidelity every trial is simulated at (one of `FIDELITIES`; default
             EXPLORATION_FIDELITY), whatever the scenario's own simulation.fidelity says.
+        reward_rule: one of `REWARD_RULES` (default "paper").
     """
 
     case: str
     config_yaml: str
     fidelity: str = EXPLORATION_FIDELITY
+    reward_rule: str = PAPER_REWARD
 
     def __post_init__(self) -> None:
         if self.fidelity not in FIDELITIES:
             raise ValueError(f"DropObjective.fidelity must be one of {', '.join(FIDELITIES)}, "
                              f"got {self.fidelity!r}")
+        if self.reward_rule not in REWARD_RULES:
+            raise ValueError(f"DropObjective.reward_rule must be one of "
+                             f"{', '.join(REWARD_RULES)}, got {self.reward_rule!r}")
 
     @classmethod
-    def for_case(cls, case: str, *, fidelity: str = EXPLORATION_FIDELITY) -> DropObjective:
+    def for_case(cls, case: str, *, fidelity: str = EXPLORATION_FIDELITY,
+                 reward_rule: str = PAPER_REWARD) -> DropObjective:
         """The objective of a named case ("compliant" or "rigid", `config.load_scenario`)."""
-        return cls.from_config(load_scenario(case), case=case, fidelity=fidelity)
+        return cls.from_config(load_scenario(case), case=case, fidelity=fidelity,
+                               reward_rule=reward_rule)
 
     @classmethod
     def from_config(cls, config: Scenario, *, case: str = "custom",
-                    fidelity: str = EXPLORATION_FIDELITY) -> DropObjective:
+                    fidelity: str = EXPLORATION_FIDELITY,
+                    reward_rule: str = PAPER_REWARD) -> DropObjective:
         """The objective of an explicit configuration (its reflex part is replaced per trial),
-        simulated at `fidelity`."""
-        return cls(case=case, config_yaml=config_to_yaml(config), fidelity=fidelity)
+        simulated at `fidelity`, scored by `reward_rule`."""
+        return cls(case=case, config_yaml=config_to_yaml(config), fidelity=fidelity,
+                   reward_rule=reward_rule)
 
     def at(self, fidelity: str) -> DropObjective:
         """This objective with its trials simulated at `fidelity`."""
@@ -131,7 +169,8 @@ class DropObjective:
         return hashlib.sha256(self.config_yaml.encode("utf-8")).hexdigest()[:16]
 
     def __repr__(self) -> str:
-        return (f"DropObjective(case={self.case!r}, fidelity={self.fidelity!r}, "
+        rule = "" if self.reward_rule == PAPER_REWARD else f"reward_rule={self.reward_rule!r}, "
+        return (f"DropObjective(case={self.case!r}, fidelity={self.fidelity!r}, {rule}"
                 f"config_sha256={self.config_digest})")
 
     def config(self) -> Scenario:
@@ -188,14 +227,19 @@ class DropObjective:
             for key, value in (("t1", reflex.t1), ("t2", reflex.t2), ("theta_r", reflex.theta_r))
             if key not in params
         }
+        drive = self.reward_rule == DRIVE_PROTECTING
         try:
-            metrics = simulate_drop(self.trial_config(), reflex.as_tuple()).metrics
+            result = simulate_drop(self.trial_config(), reflex.as_tuple())
         except ConfigError as error:
             record.update(fidelity=self.fidelity, reward=0.0, failed=True,
                           reason=f"rejected reflex: {error}",
                           tau_max=math.nan, impact_time=math.nan, peak_grf=math.nan,
                           peak_motor_torque_reflected=math.nan)
+            if drive:
+                record.update(peak_current=math.nan, violation=math.inf, safe=False,
+                              drive_inside=False)
             return record
+        metrics = result.metrics
         failed = bool(metrics.failed) or not math.isfinite(metrics.reward)
         reason = metrics.reason or ("" if not failed else "non-finite reward")
         record.update(
@@ -208,6 +252,14 @@ class DropObjective:
             peak_grf=float(metrics.peak_grf),
             peak_motor_torque_reflected=float(metrics.peak_motor_torque_reflected),
         )
+        if drive:
+            verdict = safety_check(result, self.trial_config())
+            if not failed:
+                record["reward"] = drive_protecting_reward(
+                    verdict, scale=self.trial_config().reward.scale)
+            record.update(peak_current=float(metrics.peak_current),
+                          violation=verdict.violation, safe=verdict.safe,
+                          drive_inside=verdict.drive_inside)
         return record
 
 

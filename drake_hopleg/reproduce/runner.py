@@ -180,6 +180,9 @@ def stage_command(stage: Stage, *, out: Path, tmp: Path, quick: bool, study_work
     args = ["--out", str(tmp), *stage.args(quick)]
     if stage.reflex_from is not None and (out / stage.reflex_from).is_dir():
         args += ["--reflex-dir", str(out / stage.reflex_from)]
+    for option, source in stage.dirs_from:
+        if (out / source).is_dir():
+            args += [option, str(out / source)]
     if stage.takes_workers:
         args += ["--workers", str(study_workers)]
     if stage.module is not None:

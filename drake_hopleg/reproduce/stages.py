@@ -44,6 +44,9 @@ class Stage:
         reflex_from: a stage whose ``best_reflex*.yaml`` files this one reuses: it gets
             ``--reflex-dir DIR/<that stage>`` (when that folder exists) instead of learning its
             own reflexes, and those files enter its settings hash.
+        dirs_from: (option, stage) pairs: the study gets ``option DIR/<stage>`` (when that
+            folder exists); that folder's reflex files and ``evidence.json`` enter its settings
+            hash.
         takes_workers: the study has a ``--workers N`` option (processes of its own); it gets
             the cores left per running stage, ``max(1, cores // --workers)``.
         weight: rough relative run time; heavier stages start first.
@@ -58,6 +61,7 @@ class Stage:
     outputs: tuple[str, ...] = ("**/*.png",)
     after: tuple[str, ...] = ()
     reflex_from: str | None = None
+    dirs_from: tuple[tuple[str, str], ...] = ()
     takes_workers: bool = False
     weight: float = 1.0
 
@@ -102,8 +106,11 @@ STAGES: tuple[Stage, ...] = (
     Stage("envelope", "Safe-landing envelope", module="drake_hopleg.studies.safe_landing_envelope",
           takes_workers=True, weight=5.0),
     Stage("claims", "The paper's claims, checked", module="drake_hopleg.studies.claims_table",
-          outputs=("**/claims.md",), after=("fig7",), reflex_from="fig7", takes_workers=True,
-          weight=3.0),
+          outputs=("**/claims.md",), takes_workers=True, weight=3.0),
+    Stage("drive", "The drive: motor limits, the drive-protecting objective, the drive rule",
+          module="drake_hopleg.studies.drive_limits", outputs=("summary.md", "drive.json"),
+          after=("fig7", "claims"), reflex_from="fig7",
+          dirs_from=(("--claims-dir", "claims"),), takes_workers=True, weight=1.0),
     Stage("playback", "Meshcat playbacks of the drops (HTML)", builtin="playback",
           outputs=("*.html",), after=("fig7", "fig8_9")),
     Stage("diagram", "The drop diagram", builtin="diagram", outputs=("drop_diagram.svg",)),
@@ -180,6 +187,10 @@ def stage_inputs(stage: Stage, out: Path, studies: Path | None = None) -> dict[s
         if stage.reflex_from is not None:
             for path in sorted((out / stage.reflex_from).glob("best_reflex*.yaml")):
                 inputs[path.relative_to(out).as_posix()] = _sha256_file(path)
+        for _option, source in stage.dirs_from:
+            for pattern in ("best_reflex*.yaml", "evidence.json"):
+                for path in sorted((out / source).glob(pattern)):
+                    inputs[path.relative_to(out).as_posix()] = _sha256_file(path)
         return inputs
     if stage.builtin == "playback":
         inputs = {"drake_hopleg/viz/playback.py": _sha256_file(PACKAGE_DIR / "viz" / "playback.py")}

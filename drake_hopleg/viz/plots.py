@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from drake_hopleg.scenario import Scenario
-from drake_hopleg.trial.safety import motor_limit_at_link
+from drake_hopleg.trial.safety import drive_label, motor_limit_at_link
 
 
 def _normalized(x: np.ndarray) -> np.ndarray:
@@ -40,7 +40,7 @@ def plot_drop(series, metrics, config: Scenario, *, title: str):
             ax_b.axhline(sign * level, color=color, ls="--", lw=0.8,
                          label=f"safe region: {name}" if sign > 0 else None)
     ax_b.set_ylabel("torque [N m]")
-    ax_b.set_title("(b) torques; dashed: safe region")
+    ax_b.set_title(f"(b) torques; dashed: safe region; {drive_label(config)}", fontsize=9)
     step_ms = 1e3 * float(series.time[1] - series.time[0]) if series.time.size > 1 else 1.0
     ax_c.plot(t, series.grf_normal, color="tab:red", label="normal (simulated)")
     ax_c.plot(t, series.grf_tangential, color="tab:orange", label="tangential (simulated)")
