@@ -172,15 +172,15 @@ def run(argv: Sequence[str] | None = None) -> dict[str, Path]:
     claimed = claims_seed_reflexes(args.claims_dir)
     jobs = [LearningJob(DropObjective.from_config(configs[case, PAPER_DRIVE.name], case=case,
                                                   reward_rule=DRIVE_PROTECTING),
-                        "rlpf", seed, trials, batch=10, optimizer_settings=rlpf)
+                        "rlpf", seed, trials, batch=min(10, trials), optimizer_settings=rlpf)
             for case in CASES for seed in range(seeds)]
     missing = [case for case in CASES if case not in fig7]
     jobs += [LearningJob(DropObjective.from_config(configs[case, PAPER_DRIVE.name], case=case),
-                         "rlpf", 0, trials, batch=10, optimizer_settings=rlpf,
+                         "rlpf", 0, trials, batch=min(10, trials), optimizer_settings=rlpf,
                          label="fig7") for case in missing]
     missing_claims = [case for case in CASES if "best" not in claimed.get(case, {})]
     jobs += [LearningJob(DropObjective.from_config(configs[case, ANSWER_DRIVE.name], case=case),
-                         "rlpf", 0, trials, batch=10, optimizer_settings=rlpf,
+                         "rlpf", 0, trials, batch=min(10, trials), optimizer_settings=rlpf,
                          label="claims") for case in missing_claims]
     learned = learn(jobs, workers=args.workers)
     for job, entry in zip(jobs, learned, strict=True):

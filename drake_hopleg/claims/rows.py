@@ -44,7 +44,7 @@ from drake_hopleg.model.ground import point_mass_peak_force
 from drake_hopleg.model.kinematics import total_mass
 from drake_hopleg.scenario import Scenario
 from drake_hopleg.trial.flight import free_fall_time
-from drake_hopleg.trial.safety import motor_limit_at_link
+from drake_hopleg.trial.safety import MOTOR_LIMIT_ALLOWANCE, drive_label, motor_limit_at_link
 
 DETECTED_TRIGGERS = ("contact", "torque")
 # A reflex "helps" when it lowers tau* by more than this fraction, by the rule of
@@ -342,26 +342,43 @@ def claim_reflex_timing_depends_on_stiffness(
 
 
 def claim_safe_region(compliant: CaseEvidence) -> ClaimRow:
-    link_limit = compliant.config.safety.link_torque_limit
-    motor_limit = motor_limit_at_link(compliant.config)
+    """Both torques of the compliant leg's best reflex inside the safe region, on the drive of
+    its configuration (the drive rule, `drake_hopleg.trial.safety`); the motor check allows
+    `MOTOR_LIMIT_ALLOWANCE` (a clamped current sits at its limit)."""
+    config = compliant.config
+    link_limit = config.safety.link_torque_limit
+    motor_limit = motor_limit_at_link(config)
     tau = compliant.best_metrics.peak_link_torque
     motor = compliant.best_metrics.peak_motor_torque_reflected
-    ok_link, ok_motor = tau <= link_limit, motor <= motor_limit
+    ok_link = tau <= link_limit
+    ok_motor = motor <= motor_limit * (1.0 + MOTOR_LIMIT_ALLOWANCE)
+    runs = compliant.seed_runs(BEST)
+    inside = sum(r.metrics.peak_link_torque <= link_limit
+                 and r.metrics.peak_motor_torque_reflected
+                 <= motor_limit * (1.0 + MOTOR_LIMIT_ALLOWANCE) for r in runs)
     verdict = "PASS" if ok_link and ok_motor else ("DIFFERS" if ok_link else "FAIL")
-    reasons = []
-    reasons.append("link torque inside" if ok_link else "link torque outside")
-    reasons.append("motor torque inside" if ok_motor else
-                   "motor torque N Kt i outside (the PI loop saturates the voltage and the "
-                   "back-EMF of the rotor driven by the impact adds current)")
+    clamped = config.controller.current_limit_enabled
+    reasons = [f"{drive_label(config)}",
+               "link torque inside" if ok_link else "link torque outside"]
+    if clamped:
+        reasons.append("motor torque inside by construction (the current clamp)" if ok_motor
+                       else "motor torque outside although the current is clamped")
+    else:
+        reasons.append("motor torque inside" if ok_motor else
+                       "motor torque N Kt i outside: the torque loop saturates the voltage at "
+                       "touchdown and at the reflex's edges, and V/R drives the current over "
+                       "the limit (the drive stage)")
     return ClaimRow(
         "compliant_safe_region", "V-A",
         "the joint torque (in blue) and motor input torque (in green) which are kept within the "
         "safe area shown with dashed lines",
         "compliant, best reflex: max |tau| vs link limit; max |N Kt i| vs N x motor peak [N m]",
         "both inside",
-        f"|tau| {tau:.1f} vs {link_limit:g}; |N Kt i| {motor:.0f} vs {motor_limit:.0f}",
+        f"|tau| {tau:.1f} vs {link_limit:g}; |N Kt i| {motor:.0f} vs {motor_limit:.0f}; "
+        f"{inside} of {len(runs)} seeds inside both",
         verdict, "; ".join(reasons),
-        dict(link=tau, link_limit=link_limit, motor=motor, motor_limit=motor_limit))
+        dict(link=tau, link_limit=link_limit, motor=motor, motor_limit=motor_limit,
+             seeds_inside=inside, seeds=len(runs), current_limited=bool(clamped)))
 
 
 def impact_time_rows(config: Scenario, *, heights: Sequence[float] = (0.1, 0.2),

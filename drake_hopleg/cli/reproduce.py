@@ -43,7 +43,8 @@ from drake_hopleg.reproduce.runner import (
     recover,
     run_stages,
 )
-from drake_hopleg.reproduce.stages import STAGE_BY_NAME, STAGE_NAMES, STAGES, Stage
+from drake_hopleg.reproduce.stages import REPO_DIR, STAGE_BY_NAME, STAGE_NAMES, STAGES, Stage
+from drake_hopleg.reproduce.summary import publish, write_headline
 from drake_hopleg.results import atomic_write_text
 
 
@@ -76,6 +77,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1),
                         help="stages run at once, each in its own process; a study with its "
                              "own --workers gets max(1, cores // N) (default: min(2, cores))")
+    parser.add_argument("--publish", action="store_true",
+                        help="after a full run, copy its headline numbers and envelope figure "
+                             "into docs/results/ and rewrite the README's results block")
     parser.add_argument("--allow-missing", action="store_true",
                         help="a stage whose study module does not exist does not fail the run")
     parser.add_argument("--studies", type=Path, default=None, metavar="DIR",
@@ -89,6 +93,8 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    if args.publish and args.quick:
+        parser.error("--publish: only a full run's numbers go into the README (drop --quick)")
     if args.list:
         for stage in STAGES:
             print(f"{stage.name:<22} {stage.where:<52} {stage.title}")
@@ -116,9 +122,13 @@ def main(argv: Sequence[str] | None = None) -> int:
             complete_outcomes(outcomes, out)
             text = build_report(outcomes, out=out, quick=args.quick, workers=args.workers,
                                 total_seconds=time.perf_counter() - start, command=command)
+            write_headline(out)
             atomic_write_text(out / "report.md", text)
             atomic_write_text(out / "report.html", markdown_to_html(
                 text, title="drake_hopleg reproduction" + (" (quick)" if args.quick else "")))
+            if args.publish:
+                for path in publish(out, REPO_DIR):
+                    print(f"published {path}")
     except UsageError as err:
         parser.error(str(err))
     except KeyboardInterrupt:

@@ -18,6 +18,12 @@ from markdown_it import MarkdownIt
 from drake_hopleg import __version__
 from drake_hopleg.reproduce.runner import LOG_DIR, StageOutcome
 from drake_hopleg.reproduce.stages import REPO_DIR, STAGE_FILE, STAGES, Stage
+from drake_hopleg.reproduce.summary import (
+    collect_headline,
+    drive_caption,
+    section_notes,
+    summary_markdown,
+)
 
 PARAMETER_DOCUMENT = "docs/parameters.md"  # in the repository, generated from the config metadata
 
@@ -79,7 +85,8 @@ def build_report(outcomes: dict[str, StageOutcome], *, out: Path, quick: bool,
                   "trials). Use `hopleg reproduce` without `--quick` for the report's real "
                   "numbers.", ""]
     lines += ["\"Can Active Impedance Protect Robots from Landing Impact?\" reproduced on Drake "
-              "by the `drake_hopleg` package.", "", "## Run", "",
+              "by the `drake_hopleg` package.", "",
+              summary_markdown(collect_headline(out), quick=quick), "## Run", "",
               "| setting | value |", "|---|---|",
               f"| mode | {'quick' if quick else 'full'} |",
               f"| command | `{_md_escape(command, code=True)}` |",
@@ -124,6 +131,11 @@ def build_report(outcomes: dict[str, StageOutcome], *, out: Path, quick: bool,
                   + (f" ({_md_escape(outcome.note)})" if outcome.note else "") + ".", ""]
         if not outcome.record:
             continue
+        notes = section_notes(stage.name, out)
+        caption = drive_caption(stage.name)
+        short = caption.split(" (", 1)[0].lower().rstrip(".")
+        if notes or caption:
+            lines += [" ".join([*notes, caption]).strip(), ""]
         folder = out / stage.name
         files = [folder / f for f in outcome.record.get("outputs", [])]
         files = sorted(set(files) | {p for p in folder.glob("**/*") if p.is_file()})
@@ -132,7 +144,8 @@ def build_report(outcomes: dict[str, StageOutcome], *, out: Path, quick: bool,
             if path.suffix == ".png":
                 svg = path.with_suffix(".svg")
                 extra = f" ([SVG]({svg.relative_to(out).as_posix()}))" if svg.is_file() else ""
-                lines += [f"![{path.stem}]({link})", "", f"`{link}`{extra}", ""]
+                lines += [f"![{path.stem}]({link})", "",
+                          f"`{link}`{extra}" + (f" ({short})" if short else ""), ""]
         if stage.builtin == "diagram":
             for path, link in zip(files, rel, strict=True):
                 if path.suffix == ".svg":

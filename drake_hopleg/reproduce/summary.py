@@ -1,0 +1,409 @@
+"""The answer first: the report's opening summary, each section's interpretation, the README block.
+
+Everything here is computed from the stages' result files (never typed in), with the thresholds
+stated in the text:
+
+    headline = collect_headline(out)          # {name: number or text}, JSON-able
+    summary_markdown(headline)                # the report's "Answer" section
+    section_notes(stage_name, out)            # 2-3 sentences under a stage's figure
+    readme_block(headline)                    # the README's results block (a test keeps it)
+
+`collect_headline` reads claims/evidence.json and claims.json (tau* over seeds, the verdict
+counts), envelope/envelope.csv and layers.csv (the highest safe drops), drive/drive.json (the
+drive margins and the drive-protecting search) and fig7/fig7_runs.json (RLPF vs the baselines).
+A missing stage leaves its numbers out (None) and says so.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import statistics
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from drake_hopleg.claims.stats import PRACTICAL_REDUCTION, Spread
+from drake_hopleg.trial.safety import ANSWER_DRIVE, DRIVE_RULE_TEXT, PAPER_DRIVE
+
+QUESTION = "Can active impedance protect robots from landing impact?"
+HEADLINE_FILE = "summary.json"  # written by `hopleg reproduce` beside report.md
+README_BEGIN = "<!-- results:begin (written by hopleg reproduce --publish; a test checks it) -->"
+README_END = "<!-- results:end -->"
+# RLPF counts as better than a baseline when its median best reward over seeds exceeds the
+# baseline's by more than this [-] (0.005 in reward is about 5 N m of tau* near 150 N m).
+OPTIMIZER_MARGIN = 0.005
+CASES = ("compliant", "rigid")
+
+
+def _read_json(path: Path) -> Any:
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+
+
+def _read_csv(path: Path) -> list[dict[str, str]]:
+    try:
+        with open(path, newline="", encoding="utf-8") as handle:
+            return list(csv.DictReader(handle))
+    except OSError:
+        return []
+
+
+def _float(text: Any) -> float:
+    try:
+        return float(text)
+    except (TypeError, ValueError):
+        return math.nan
+
+
+def _spread(values: list[float]) -> dict[str, float] | None:
+    spread = Spread.of(values)
+    return None if spread.n == 0 else spread.as_dict()
+
+
+def _claims(out: Path) -> dict[str, Any]:
+    evidence = _read_json(out / "claims" / "evidence.json")
+    rows = _read_json(out / "claims" / "claims.json")
+    if not evidence or not rows:
+        return {}
+    result: dict[str, Any] = dict(claims_drive=evidence.get("drive"),
+                                  quick=bool(evidence.get("quick", False)),
+                                  drop_height=None, seeds=len(evidence.get("seeds", [])))
+    for case, entry in evidence["cases"].items():
+        result["drop_height"] = entry.get("drop_height")
+        result[f"{case}_no_reflex"] = entry["no_reflex"]["peak_link_torque"]
+        for kind in ("best", "detected"):
+            taus = [r["tau_star"] for r in entry["seeds"] if r["kind"] == kind
+                    and not r["failed"]]
+            result[f"{case}_{kind}"] = _spread(taus)
+    counts: dict[str, dict[str, int]] = {}
+    for row in rows:
+        counts.setdefault(row["kind"], {}).setdefault(row["verdict"], 0)
+        counts[row["kind"]][row["verdict"]] += 1
+    result["verdicts"] = counts
+    return result
+
+
+def _envelope(out: Path) -> dict[str, Any]:
+    rows = _read_csv(out / "envelope" / "envelope.csv")
+    if not rows:
+        return {}
+    best: dict[str, dict[str, Any]] = {}
+    for row in rows:
+        height = _float(row.get("safe_height_m"))
+        strategy = row.get("strategy", "")
+        if math.isfinite(height) and height > best.get(strategy, {}).get("height", -1.0):
+            best[strategy] = dict(height=height, kh=_float(row["kh"]),
+                                  impedance=f"{_float(row['kp']):g}:{_float(row['kd']):g}")
+    passive = [_float(r.get("passive_only_m")) for r in _read_csv(out / "envelope" /
+                                                                  "layers.csv")]
+    passive = [p for p in passive if math.isfinite(p)]
+    if passive:
+        best["passive"] = dict(height=max(passive), kh=math.nan, impedance="passive")
+    return dict(envelope=best)
+
+
+def _drive(out: Path) -> dict[str, Any]:
+    drive = _read_json(out / "drive" / "drive.json")
+    if not drive:
+        return {}
+    result: dict[str, Any] = dict(drive_feasible=drive.get("feasible", {}))
+    for row in drive.get("landings", []):
+        if row["reflex"].startswith("claims reflex") and row["drive"] == ANSWER_DRIVE.name:
+            result[f"{row['case']}_answer_margins"] = dict(
+                link=row["margin_link"], motor=row["margin_motor"],
+                current=row["margin_current"], safe=row["safe"])
+        if row["reflex"].startswith("Fig. 7") and row["drive"] != ANSWER_DRIVE.name:
+            result[f"{row['case']}_paper_drive_margins"] = dict(
+                link=row["margin_link"], motor=row["margin_motor"],
+                current=row["margin_current"], safe=row["safe"], phase=row["peak_phase"])
+    seeds = drive.get("seed_rows", [])
+    for case in CASES:
+        mine = [r for r in seeds if r["case"] == case and r["drive"] == ANSWER_DRIVE.name]
+        if mine:
+            result[f"{case}_answer_safe_seeds"] = [sum(bool(r["safe"]) for r in mine),
+                                                   len(mine)]
+    return result
+
+
+def _fig7(out: Path) -> dict[str, Any]:
+    runs = _read_json(out / "fig7" / "fig7_runs.json")
+    if not runs:
+        return {}
+    best: dict[str, list[float]] = {}
+    for run in runs.get("runs", []):
+        if run["part"] == "comparison":
+            best.setdefault(run["optimizer"], []).append(run["best"]["reward"])
+    medians = {name: statistics.median(values) for name, values in best.items()}
+    return dict(optimizers=medians, optimizer_seeds=max((len(v) for v in best.values()),
+                                                        default=0))
+
+
+def collect_headline(out: Path) -> dict[str, Any]:
+    """The headline numbers of the run in `out` (module doc); JSON-able."""
+    headline: dict[str, Any] = dict(question=QUESTION, answer_drive=ANSWER_DRIVE.name,
+                                    drive_rule=DRIVE_RULE_TEXT)
+    for part in (_claims, _envelope, _drive, _fig7):
+        headline.update(part(Path(out)))
+    return headline
+
+
+def _tau(spread: Mapping[str, float] | None) -> str:
+    if not spread:
+        return "n/a"
+    if spread["n"] == 1:
+        return f"{spread['median']:.0f} N m"
+    return (f"{spread['median']:.0f} N m [{spread['lo']:.0f}, {spread['hi']:.0f}] "
+            f"(n = {spread['n']})")
+
+
+def _pct(x: float) -> str:
+    return f"{100 * x:+.0f} %"
+
+
+def _height(entry: Mapping[str, Any] | None) -> str:
+    if not entry:
+        return "n/a"
+    where = "" if not math.isfinite(entry.get("kh", math.nan)) else \
+        f" (Kh {entry['kh']:g}, Kp:Kd {entry['impedance']})"
+    return f"{100 * entry['height']:.1f} cm{where}"
+
+
+def headline_lines(h: Mapping[str, Any]) -> list[str]:
+    """The 5-8 headline numbers as Markdown bullet lines."""
+    lines = []
+    if "compliant_no_reflex" in h:
+        lines.append(
+            f"- **tau\\* without reflex** ({100 * (h.get('drop_height') or 0):.0f} cm drop): "
+            f"compliant {h['compliant_no_reflex']:.0f} N m, rigid {h['rigid_no_reflex']:.0f} "
+            f"N m (paper: compliant < rigid).")
+        lines.append(
+            f"- **tau\\* with the learned reflex** (median [90 % bootstrap interval] over "
+            f"seeds): compliant {_tau(h.get('compliant_best'))}, rigid "
+            f"{_tau(h.get('rigid_best'))}.")
+        lines.append(
+            f"- **tau\\* without prediction** (reflex started by the detected contact): "
+            f"compliant {_tau(h.get('compliant_detected'))}, rigid "
+            f"{_tau(h.get('rigid_detected'))}.")
+    env = h.get("envelope")
+    if env:
+        lines.append(
+            f"- **highest safe drop** (all three limits, {ANSWER_DRIVE.name} drive): no "
+            f"reflex {_height(env.get('none'))}; learned reflex {_height(env.get('learned'))}; "
+            f"detected reflex {_height(env.get('detected'))}"
+            + (f"; passive joint only {_height(env.get('passive'))}" if "passive" in env
+               else "") + ".")
+    for case in CASES:
+        m = h.get(f"{case}_answer_margins")
+        if m:
+            seeds = h.get(f"{case}_answer_safe_seeds")
+            lines.append(
+                f"- **drive margins, {case} with its reflex** ({ANSWER_DRIVE.name} drive, "
+                f"1 - peak/limit): link {_pct(m['link'])}, motor {_pct(m['motor'])}, current "
+                f"{_pct(m['current'])}"
+                + (f"; {seeds[0]} of {seeds[1]} seeds inside all three limits" if seeds
+                   else "") + ".")
+    feasible = h.get("drive_feasible")
+    if feasible:
+        parts = [f"{case} {'feasible' if f['feasible'] else 'infeasible'} (least current "
+                 f"{f['least_current']:.1f} A in {f['trials']} trials)"
+                 for case, f in feasible.items() if f.get("seeds")]
+        lines.append("- **the paper's unlimited drive under the drive-protecting objective**: "
+                     + "; ".join(parts) + ".")
+    verdicts = h.get("verdicts")
+    if verdicts:
+        def count(kind: str) -> str:
+            return ", ".join(f"{v} {n}" for v, n in sorted(verdicts.get(kind, {}).items()))
+        lines.append(f"- **verdicts**: the paper's claims {count('claim')}; free-fall checks "
+                     f"{count('free-fall check')}.")
+    return lines
+
+
+def answer_sentences(h: Mapping[str, Any]) -> list[str]:
+    """The answer to `QUESTION` in a few sentences, each from a stated rule: the word is "Yes"
+    when most of the compliant leg's seeds land inside all three limits on the answer's drive,
+    "No" when none does, "Partly" otherwise."""
+    out = []
+    seeds = h.get("compliant_answer_safe_seeds")
+    if seeds:
+        word = "Yes" if 2 * seeds[0] > seeds[1] else ("No" if seeds[0] == 0 else "Partly")
+        rigid = h.get("rigid_answer_safe_seeds") or [0, 0]
+        out.append(
+            f"**{word}, for the compliant leg.** On the {ANSWER_DRIVE.name} drive its learned "
+            f"reflexes land inside all three limits (link torque, motor torque, current) in "
+            f"{seeds[0]} of {seeds[1]} seeds; the rigid leg's in {rigid[0]} of {rigid[1]}.")
+    if "compliant_no_reflex" in h:
+        c, r = h["compliant_no_reflex"], h["rigid_no_reflex"]
+        lower = (r - c) / r if r > 0 else math.nan
+        out.append(
+            f"Passive compliance alone lowers the peak link torque by {100 * lower:.0f} % "
+            f"(compliant vs rigid, no reflex)." if lower > 0 else
+            "Passive compliance alone does not lower the peak link torque here.")
+        best = h.get("compliant_best")
+        if best:
+            median, upper = (c - best["median"]) / c, (c - best["hi"]) / c
+            helps = upper > PRACTICAL_REDUCTION
+            out.append(
+                f"The learned reflex (active impedance) lowers the compliant leg's tau* from "
+                f"{c:.0f} to {best['median']:.0f} N m (median over seeds, {100 * median:.0f} "
+                f"%); at the interval's upper end ({best['hi']:.0f} N m) the reduction is "
+                f"{100 * upper:.0f} %, {'above' if helps else 'not above'} the "
+                f"{100 * PRACTICAL_REDUCTION:.0f} % this report calls practical.")
+    feasible = h.get("drive_feasible") or {}
+    if feasible and not any(f.get("feasible") for f in feasible.values()):
+        out.append("With the paper's unlimited drive no reflex found keeps the motor inside its "
+                   "limits: the protection holds for the motor only with a current-limited "
+                   "drive.")
+    return out
+
+
+CANNOT_SAY = (
+    "What the model cannot say: the leg is a planar model on a vertical slider with a "
+    "Kelvin-Voigt point-contact ground; the soft pad's stiffness and damping are assumptions; "
+    "no measured data of the real leg enter (its transmissibility here is the model's); and "
+    "the claims rest on one drop height.")
+
+
+def summary_markdown(h: Mapping[str, Any], *, quick: bool = False) -> str:
+    """The report's opening section: the answer, the headline numbers, the drive rule and what
+    the model cannot say."""
+    lines = [f"## Answer: {QUESTION}", ""]
+    if quick:
+        lines += ["*Quick mode: short runs, the numbers are not the paper's.*", ""]
+    answer = answer_sentences(h)
+    lines += [" ".join(answer) if answer else "No answer: the claims stage has no results.",
+              "", *headline_lines(h), "", h.get("drive_rule", DRIVE_RULE_TEXT), "",
+              CANNOT_SAY, ""]
+    return "\n".join(lines)
+
+
+def readme_block(h: Mapping[str, Any], *, figure: str = "docs/results/envelope.png") -> str:
+    """The README's results block, from the committed headline JSON."""
+    lines = [README_BEGIN, "", " ".join(answer_sentences(h)), "", *headline_lines(h), "",
+             f"![safe-landing envelope]({figure})", "", README_END]
+    return "\n".join(lines)
+
+
+def section_notes(stage: str, out: Path) -> list[str]:
+    """Two or three sentences interpreting a stage's figure, computed from its files ([] when
+    there is nothing to say)."""
+    folder = Path(out) / stage
+    if stage == "fig7":
+        h = _fig7(Path(out))
+        medians = h.get("optimizers", {})
+        if "rlpf" not in medians:
+            return []
+        others = {k: v for k, v in medians.items() if k != "rlpf"}
+        best_other = max(others, key=others.get) if others else None
+        text = [f"Fig. 7's companion compares the median best reward over "
+                f"{h['optimizer_seeds']} seeds on the rigid leg: "
+                + ", ".join(f"{k} {v:.4f}" for k, v in medians.items()) + "."]
+        if best_other is not None:
+            better = medians["rlpf"] > others[best_other] + OPTIMIZER_MARGIN
+            text.append(
+                f"RLPF is {'better than' if better else 'no better than'} the best baseline "
+                f"({best_other}) by the rule of this report (a median gain above "
+                f"{OPTIMIZER_MARGIN} in reward).")
+        return text
+    if stage == "fig8_9":
+        meta = _read_json(folder / "landings.json")
+        if not meta:
+            return []
+        text = []
+        for case, info in meta.get("cases", {}).items():
+            m = info["metrics"]
+            text.append(
+                f"{case}: tau* {m['none']['peak_link_torque']:.0f} -> "
+                f"{m['best']['peak_link_torque']:.0f} N m with the reflex (link limit "
+                f"{info['link_torque_limit']:g}), max |N Kt i| "
+                f"{m['best']['peak_motor_torque_reflected']:.0f} N m against "
+                f"{info['motor_torque_limit_at_link']:.0f} N m, on the "
+                f"{info.get('drive', 'unlimited')} drive.")
+        return text
+    if stage == "drive":
+        h = _drive(Path(out))
+        return headline_lines({k: v for k, v in h.items()
+                               if k.endswith("margins") or k == "drive_feasible"
+                               or k.endswith("safe_seeds")})
+    if stage == "claims":
+        h = _claims(Path(out))
+        return [line for line in headline_lines(h) if "verdicts" in line]
+    if stage == "prediction":
+        data = _read_json(folder / "prediction_robustness.json")
+        rows = (data or {}).get("rows", [])
+        if not rows:
+            return []
+        worst = max(rows, key=lambda r: _float(r.get("tau_timed")))
+        return [f"A mispredicted impact time of {worst['shift_ms']:+.0f} ms is the worst for "
+                f"the timed reflex ({worst['case']}: tau* {worst['tau_timed']:.0f} N m, "
+                f"no reflex {worst['tau_no_reflex']:.0f}, contact-triggered "
+                f"{worst['tau_learned_contact']:.0f})."]
+    if stage == "detection":
+        data = _read_json(folder / "impact_detection.json")
+        grounds = (data or {}).get("grounds", [])
+        return [f"{g['label']}: the detection lead is {1e3 * g['lead']:.0f} ms (the paper: "
+                f"{1e3 * data['paper_lead']:.0f} ms)." for g in grounds
+                if math.isfinite(_float(g.get("lead")))]
+    return []
+
+
+# The drive each stage's results were computed with (the drive rule, `trial.safety`).
+STAGE_DRIVES = {"fig7": PAPER_DRIVE, "fig8_9": PAPER_DRIVE, "prediction": PAPER_DRIVE,
+                "delays": PAPER_DRIVE, "playback": PAPER_DRIVE, "detection": PAPER_DRIVE,
+                "spectrum": PAPER_DRIVE, "fig6": PAPER_DRIVE, "claims": ANSWER_DRIVE,
+                "envelope": ANSWER_DRIVE}
+
+
+def drive_caption(stage: str) -> str:
+    """The drive line under a stage's figures ("" for stages without a drive)."""
+    if stage == "drive":
+        return "Drive: both drives side by side (the drive rule above)."
+    drive = STAGE_DRIVES.get(stage)
+    if drive is None:
+        return ""
+    role = "the answer's drive" if drive is ANSWER_DRIVE else "the paper's drive, kept for " \
+        "the reproduction; the drive-protecting result is in the drive section"
+    return f"Drive: {drive.name} ({role})."
+
+
+README_FIGURE = "docs/results/envelope.png"  # the README's figure, copied by `publish`
+README_HEADLINE = "docs/results/summary.json"  # the headline numbers the README block shows
+PUBLISHED_FIGURE_SOURCE = "envelope/envelope_heatmaps.png"  # in the reproduce folder
+
+
+def write_headline(out: Path) -> dict[str, Any]:
+    """Writes ``out/summary.json`` (`collect_headline`) and returns the headline."""
+    from drake_hopleg.results import atomic_write_json, json_clean
+
+    headline = json_clean(collect_headline(Path(out)))
+    atomic_write_json(Path(out) / HEADLINE_FILE, headline)
+    return headline
+
+
+def replace_readme_block(text: str, block: str) -> str:
+    """`text` with its results block (README_BEGIN ... README_END) replaced by `block`."""
+    start, end = text.find(README_BEGIN), text.find(README_END)
+    if start < 0 or end < start:
+        raise ValueError("README has no results block (README_BEGIN ... README_END)")
+    return text[:start] + block + text[end + len(README_END):]
+
+
+def publish(out: Path, repo: Path) -> list[Path]:
+    """Copies a full run's headline and envelope figure into the repository (README_HEADLINE,
+    README_FIGURE) and rewrites the README's results block from them; returns the files."""
+    from drake_hopleg.results import atomic_write_bytes, atomic_write_json, atomic_write_text
+
+    headline = write_headline(out)
+    figure = Path(out) / PUBLISHED_FIGURE_SOURCE
+    if not figure.is_file():
+        raise FileNotFoundError(f"publish: {figure} is missing (run the envelope stage)")
+    atomic_write_json(repo / README_HEADLINE, headline)
+    atomic_write_bytes(repo / README_FIGURE, figure.read_bytes())
+    readme = repo / "README.md"
+    atomic_write_text(readme, replace_readme_block(readme.read_text(encoding="utf-8"),
+                                                   readme_block(headline,
+                                                                figure=README_FIGURE)))
+    return [repo / README_HEADLINE, repo / README_FIGURE, readme]
