@@ -308,7 +308,25 @@ def drive_summary_markdown(result: dict[str, Any]) -> str:
                 f"tau* median {statistics.median(taus):.0f} N m (range {min(taus):.0f}-"
                 f"{max(taus):.0f}), {sum(bool(r['safe']) for r in clamped)} of {len(clamped)} "
                 f"inside all three limits.")
-    lines += [" ".join(sentences), "", "| case | drive | reflex | tau* (N m) | N Kt i (N m) | "
+    lines += [" ".join(sentences), "", "The claims' learned reflexes (one per seed, learned on "
+              "the current-limited drive) dropped on each drive, medians over the seeds:", "",
+              "| case | drive | seeds | tau* (N m) | N Kt i (N m) | i (A) | inside all three |",
+              "|---|---|---|---|---|---|---|"]
+    for case in CASES:
+        for drive in DRIVES:
+            mine = [r for r in result["seed_rows"] if r["case"] == case
+                    and r["drive"] == drive.name]
+            if not mine:
+                continue
+
+            def med(key: str, rows: list[dict[str, Any]] = mine) -> float:
+                return statistics.median(r[key] for r in rows)
+
+            lines.append(f"| {case} | {drive.name} | {len(mine)} | {med('tau_star'):.0f} | "
+                         f"{med('motor_torque_at_link'):.0f} | {med('current'):.1f} | "
+                         f"{sum(bool(r['safe']) for r in mine)} of {len(mine)} |")
+    lines += ["", "Every landing (accurate fidelity):", "",
+              "| case | drive | reflex | tau* (N m) | N Kt i (N m) | "
               "i (A) | margins link / motor / current | safe | current peak: phase, cause |",
               "|---|---|---|---|---|---|---|---|---|"]
     for r in result["landings"]:

@@ -188,7 +188,8 @@ def _fake_run(out: Path) -> None:
         landings=[landing],
         seed_rows=[dict(case="compliant", drive="current-limited", safe=i < 3)
                    for i in range(4)],
-        feasible={c: dict(seeds=2, trials=300, feasible=False, least_current=21.5)
+        feasible={c: dict(seeds=2, trials=300, feasible=False, least_current=21.5,
+                          drive_inside_trials=0, safe_trials=0)
                   for c in ("compliant", "rigid")})))
     (out / "fig7").mkdir()
     (out / "fig7" / "fig7_runs.json").write_text(json.dumps(dict(runs=[
@@ -217,6 +218,8 @@ def test_the_summary_numbers_are_the_stages_numbers(tmp_path: Path) -> None:
     # The Fig. 7 sentence says what the data says: RLPF's median 0.81 is below random's 0.83.
     notes = " ".join(summary.section_notes("fig7", tmp_path))
     assert "RLPF is no better than the best baseline (random)" in notes
+    # ... and the reproductions on the paper's drive state the drive-protecting result.
+    assert "compliant: 0 of 300 trials inside both drive limits, least current 21.5 A" in notes
     h["drive_feasible"]["rigid"]["feasible"] = True
     assert "no reflex found" not in summary.summary_markdown(h)
 

@@ -95,6 +95,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.publish and args.quick:
         parser.error("--publish: only a full run's numbers go into the README (drop --quick)")
+    if args.publish and not (REPO_DIR / "README.md").is_file():
+        parser.error(f"--publish: {REPO_DIR} is not a source checkout (no README.md)")
     if args.list:
         for stage in STAGES:
             print(f"{stage.name:<22} {stage.where:<52} {stage.title}")

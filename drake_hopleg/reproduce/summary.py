@@ -287,9 +287,30 @@ def readme_block(h: Mapping[str, Any], *, figure: str = "docs/results/envelope.p
     return "\n".join(lines)
 
 
+def drive_protecting_sentence(out: Path) -> str:
+    """What the drive-protecting objective found on the paper's drive ("" without the drive
+    stage): stated next to the reproductions that keep that drive."""
+    feasible = _drive(Path(out)).get("drive_feasible") or {}
+    parts = [f"{case}: {f['drive_inside_trials']} of {f['trials']} trials inside both drive "
+             f"limits, least current {f['least_current']:.1f} A"
+             for case, f in feasible.items() if f.get("seeds")]
+    if not parts:
+        return ""
+    return ("On this drive the drive-protecting objective (the three limits as constraints, "
+            "drive section) finds " + "; ".join(parts) + ".")
+
+
 def section_notes(stage: str, out: Path) -> list[str]:
     """Two or three sentences interpreting a stage's figure, computed from its files ([] when
     there is nothing to say)."""
+    notes = _section_notes(stage, Path(out))
+    if notes and stage in ("fig7", "fig8_9"):
+        extra = drive_protecting_sentence(Path(out))
+        notes += [extra] if extra else []
+    return notes
+
+
+def _section_notes(stage: str, out: Path) -> list[str]:
     folder = Path(out) / stage
     if stage == "fig7":
         h = _fig7(Path(out))
@@ -298,8 +319,9 @@ def section_notes(stage: str, out: Path) -> list[str]:
             return []
         others = {k: v for k, v in medians.items() if k != "rlpf"}
         best_other = max(others, key=others.get) if others else None
+        n = h["optimizer_seeds"]
         text = [f"Fig. 7's companion compares the median best reward over "
-                f"{h['optimizer_seeds']} seeds on the rigid leg: "
+                f"{n} seed{'s' if n != 1 else ''} on the rigid leg: "
                 + ", ".join(f"{k} {v:.4f}" for k, v in medians.items()) + "."]
         if best_other is not None:
             better = medians["rlpf"] > others[best_other] + OPTIMIZER_MARGIN
@@ -325,12 +347,12 @@ def section_notes(stage: str, out: Path) -> list[str]:
         return text
     if stage == "drive":
         h = _drive(Path(out))
-        return headline_lines({k: v for k, v in h.items()
-                               if k.endswith("margins") or k == "drive_feasible"
-                               or k.endswith("safe_seeds")})
+        return [line.removeprefix("- ") for line in headline_lines(
+            {k: v for k, v in h.items() if k.endswith("margins") or k == "drive_feasible"
+             or k.endswith("safe_seeds")})]
     if stage == "claims":
         h = _claims(Path(out))
-        return [line for line in headline_lines(h) if "verdicts" in line]
+        return [line.removeprefix("- ") for line in headline_lines(h) if "verdicts" in line]
     if stage == "prediction":
         data = _read_json(folder / "prediction_robustness.json")
         rows = (data or {}).get("rows", [])
@@ -341,6 +363,44 @@ def section_notes(stage: str, out: Path) -> list[str]:
                 f"the timed reflex ({worst['case']}: tau* {worst['tau_timed']:.0f} N m, "
                 f"no reflex {worst['tau_no_reflex']:.0f}, contact-triggered "
                 f"{worst['tau_learned_contact']:.0f})."]
+    if stage in ("fig3", "fig4"):
+        stem = ("fig3_stiffness_transmissibility" if stage == "fig3"
+                else "fig4_damping_transmissibility")
+        table = (_read_json(folder / f"{stem}_table.json") or {}).get("table", [])
+        if len(table) < 2:
+            return []
+        key = "k_N_per_m" if stage == "fig3" else "zeta"
+        lo, hi = min(table, key=lambda r: r[key]), max(table, key=lambda r: r[key])
+        name = "stiffness k" if stage == "fig3" else "damping ratio"
+        unit = " N/m" if stage == "fig3" else ""
+        return [f"Raising the {name} from {lo[key]:g}{unit} to {hi[key]:g}{unit} moves the "
+                f"resonance from {lo['peak_f_hz']:.1f} to {hi['peak_f_hz']:.1f} Hz (peak "
+                f"{lo['peak_magnitude_db']:.1f} to {hi['peak_magnitude_db']:.1f} dB) and the "
+                f"crossover |T| = 1 from {lo['crossover_f_hz']:.1f} to "
+                f"{hi['crossover_f_hz']:.1f} Hz: above the crossover the spring attenuates "
+                f"the impact.",
+                f"The reaction time at 10 Hz goes from {lo['reaction_time_ms_at_10hz']:.0f} to "
+                f"{hi['reaction_time_ms_at_10hz']:.0f} ms."]
+    if stage == "spectrum":
+        verdicts = (_read_json(folder / "impact_spectrum_table.json") or {}).get("verdict", [])
+        return [f"{v.split(':', 1)[0]}: {v.split('->', 1)[1].split('.', 1)[0].strip()}."
+                for v in verdicts if "->" in v]
+    if stage == "delays":
+        rows = (_read_json(folder / "sensor_actuator_delays.json") or {}).get("rows", [])
+        text = []
+        for case in CASES:
+            parts = []
+            for kind in sorted({r["kind"] for r in rows}):
+                mine = [r for r in rows if r["case"] == case and r["kind"] == kind
+                        and r["tau_fixed"] is not None]
+                if mine:
+                    worst = max(mine, key=lambda r: r["delay_ms"])
+                    parts.append(f"a {worst['delay_ms']:.0f} ms {kind} delay gives tau* "
+                                 f"{worst['tau_fixed']:.0f} N m with the fixed reflex (no "
+                                 f"reflex {worst['tau_none']:.0f})")
+            if parts:
+                text.append(f"{case}: " + "; ".join(parts) + ".")
+        return text
     if stage == "detection":
         data = _read_json(folder / "impact_detection.json")
         grounds = (data or {}).get("grounds", [])
