@@ -32,6 +32,7 @@ from drake_hopleg.trial.flight import (
     predicted_touchdown_time,
 )
 from drake_hopleg.trial.metrics import DropMetrics
+from drake_hopleg.trial.safety import ANSWER_DRIVE, DRIVE_RULE_TEXT
 
 STUDIES = Path(__file__).resolve().parents[1] / "studies"
 
@@ -224,6 +225,9 @@ def test_fig8_fig9_study_with_given_reflexes(tmp_path: Path, reflex_dir: Path) -
     assert set(meta["cases"]) == {"compliant", "rigid"}
     assert meta["cases"]["compliant"]["reflex"]["t1"] == pytest.approx(0.20)
     assert meta["cases"]["rigid"]["motor_torque_limit_at_link"] == pytest.approx(1.53 * 160)
+    for case in ("compliant", "rigid"):  # Figs. 8/9 keep the paper's drive, and say so
+        assert meta["cases"][case]["drive"] == "unlimited"
+        assert meta["cases"][case]["drive_rule"] == DRIVE_RULE_TEXT
     for case in ("compliant", "rigid"):  # every GRF named for what it is
         forces = meta["cases"][case]["metrics"]["none"]["grf"]
         assert forces["close_up_step"] == pytest.approx(1e-4)
@@ -276,6 +280,10 @@ def test_claims_table_is_computed_from_the_simulations(tmp_path: Path,
     assert (rows["rigid_needs_prediction"]["data"]["rigid_no_prediction_grade"]
             == rows["timing_depends_on_stiffness"]["data"]["rigid_no_prediction_grade"])
     evidence = json.loads(paths["evidence"].read_text(encoding="utf-8"))
+    # The claims run on the answer's drive (the drive rule), and every result file says so.
+    assert evidence["drive"] == ANSWER_DRIVE.name and evidence["drive_rule"] == DRIVE_RULE_TEXT
+    assert ANSWER_DRIVE.name in paths["md"].read_text(encoding="utf-8")
+    assert ANSWER_DRIVE.name in (tmp_path / "a" / "summary.md").read_text(encoding="utf-8")
     for case in ("compliant", "rigid"):  # "without prediction": the contact sensor's reflex
         assert evidence["cases"][case]["detected"]["trigger"] == "contact"
         assert {(r["kind"], r["trigger"]) for r in evidence["cases"][case]["seeds"]} == {
