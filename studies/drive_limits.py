@@ -96,8 +96,8 @@ def landing_row(case: str, config: Scenario, reflex: Reflex, label: str) -> dict
 
 
 def claims_seed_reflexes(claims_dir: Path | None) -> dict[str, dict[str, list[Reflex]]]:
-    """{case: {kind: [reflex per seed]}} from the claims' evidence.json ({} when absent); a
-    detected reflex keeps its trigger in the returned config only via `kind`."""
+    """{case: {kind: [reflex per seed]}} from the claims' evidence.json ({} when absent); kind
+    "best" is the timed reflex (the one dropped here), "detected" the contact-triggered one."""
     path = None if claims_dir is None else claims_dir / "evidence.json"
     if path is None or not path.is_file():
         return {}

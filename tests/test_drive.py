@@ -178,8 +178,9 @@ def _fake_run(out: Path) -> None:
         + [dict(kind="free-fall check", verdict="PASS")] * 4))
     (out / "envelope").mkdir()
     (out / "envelope" / "envelope.csv").write_text(
-        "kh,kp,kd,strategy,safe_height_m\n930,1000,10,none,0.078\n930,1000,10,learned,0.236\n"
-        "6000,1000,10,learned,0.061\n930,1000,10,detected,0.115\n")
+        "kh,kp,kd,strategy,safe_height_m,stable\n930,1000,10,none,0.078,true\n"
+        "930,1000,10,learned,0.236,true\n6000,1000,10,learned,0.061,true\n"
+        "930,1000,10,detected,0.115,true\n200,1000,10,learned,0.588,false\n")
     (out / "drive").mkdir()
     landing = dict(case="compliant", drive="current-limited",
                    reflex="claims reflex (current-limited, median seed)", margin_link=0.16,
@@ -210,8 +211,9 @@ def test_the_summary_numbers_are_the_stages_numbers(tmp_path: Path) -> None:
     # "Yes": 3 of 4 seeds inside all three limits, more than half.
     assert "**Yes, for the compliant leg.**" in text and "3 of 4 seeds" in text
     assert "compliant 180 N m, rigid 247 N m" in text
-    assert "learned reflex 23.6 cm (Kh 930, Kp:Kd 1000:10)" in text
-    assert "link +16 %, motor +6 %, current +6 %" in text
+    # The highest safe drop of stable gains only (Kh 200 limit-cycles: left out).
+    assert "with the learned reflex 23.6 cm (Kh 930, Kp:Kd 1000:10)" in text
+    assert "link +16.0 %, motor +6.0 %, current +6.0 %" in text
     assert "least current 21.5 A in 300 trials" in text
     assert "DIFFERS 6, PASS 5" in text and DRIVE_RULE_TEXT in text
     assert "no reflex found keeps the motor inside" in text

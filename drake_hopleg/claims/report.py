@@ -23,7 +23,7 @@ from drake_hopleg.results import (
     json_clean,
     write_table_csv,
 )
-from drake_hopleg.trial.safety import drive_label, drive_of
+from drake_hopleg.trial.safety import drive_label
 
 CLAIM_COLUMNS = ("claim_id", "section", "claim", "quantity", "paper", "value", "verdict",
                  "reason")
@@ -108,9 +108,8 @@ def claims_summary(rows: Sequence[ClaimRow], compliant: CaseEvidence, rigid: Cas
 
     pct = f"{100 * CONFIDENCE:.0f}%"
     sentences = [
-        f"Every run is on the {drive_of(compliant.config).name} drive, "
-        f"{drive_label(compliant.config).removeprefix('drive: ')} (the drive rule of "
-        f"drake_hopleg.trial.safety).",
+        f"Every run's drive: {drive_label(compliant.config).removeprefix('drive: ')} (the "
+        f"drive rule of drake_hopleg.trial.safety).",
         f"Of the paper's {len(claims)} substantive claims this model gives {_counts(claims)}; "
         f"the {len(checks)} free-fall checks, counted apart, give {_counts(checks)}.",
         f"Each case was learned with {n} seed{'s' if n != 1 else ''} of {trials} RLPF trials "

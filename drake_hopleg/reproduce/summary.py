@@ -25,7 +25,12 @@ from pathlib import Path
 from typing import Any
 
 from drake_hopleg.claims.stats import PRACTICAL_REDUCTION, Spread
-from drake_hopleg.trial.safety import ANSWER_DRIVE, DRIVE_RULE_TEXT, PAPER_DRIVE
+from drake_hopleg.trial.safety import (
+    ANSWER_DRIVE,
+    DRIVE_RULE_TEXT,
+    MOTOR_LIMIT_ALLOWANCE,
+    PAPER_DRIVE,
+)
 
 QUESTION = "Can active impedance protect robots from landing impact?"
 HEADLINE_FILE = "summary.json"  # written by `hopleg reproduce` beside report.md
@@ -93,6 +98,8 @@ def _envelope(out: Path) -> dict[str, Any]:
         return {}
     best: dict[str, dict[str, Any]] = {}
     for row in rows:
+        if row.get("stable", "").lower() == "false":  # limit-cycling gains: left out
+            continue
         height = _float(row.get("safe_height_m"))
         strategy = row.get("strategy", "")
         if math.isfinite(height) and height > best.get(strategy, {}).get("height", -1.0):
@@ -161,13 +168,13 @@ def _tau(spread: Mapping[str, float] | None) -> str:
 
 
 def _pct(x: float) -> str:
-    return f"{100 * x:+.0f} %"
+    return f"{100 * x:+.1f} %"
 
 
 def _height(entry: Mapping[str, Any] | None) -> str:
     if not entry:
         return "n/a"
-    where = "" if not math.isfinite(entry.get("kh", math.nan)) else \
+    where = "" if not math.isfinite(_float(entry.get("kh"))) else \
         f" (Kh {entry['kh']:g}, Kp:Kd {entry['impedance']})"
     return f"{100 * entry['height']:.1f} cm{where}"
 
@@ -191,11 +198,13 @@ def headline_lines(h: Mapping[str, Any]) -> list[str]:
     env = h.get("envelope")
     if env:
         lines.append(
-            f"- **highest safe drop** (all three limits, {ANSWER_DRIVE.name} drive): no "
-            f"reflex {_height(env.get('none'))}; learned reflex {_height(env.get('learned'))}; "
-            f"detected reflex {_height(env.get('detected'))}"
-            + (f"; passive joint only {_height(env.get('passive'))}" if "passive" in env
-               else "") + ".")
+            f"- **highest safe drop** (all three limits, {ANSWER_DRIVE.name} drive, stable "
+            f"gains): "
+            + (f"passive (stiff position control) {_height(env.get('passive'))}; "
+               if "passive" in env else "")
+            + f"active impedance without reflex {_height(env.get('none'))}; with the learned "
+            f"reflex {_height(env.get('learned'))}; with the contact-triggered reflex "
+            f"{_height(env.get('detected'))}.")
     for case in CASES:
         m = h.get(f"{case}_answer_margins")
         if m:
@@ -204,6 +213,9 @@ def headline_lines(h: Mapping[str, Any]) -> list[str]:
                 f"- **drive margins, {case} with its reflex** ({ANSWER_DRIVE.name} drive, "
                 f"1 - peak/limit): link {_pct(m['link'])}, motor {_pct(m['motor'])}, current "
                 f"{_pct(m['current'])}"
+                + (" (the clamp holds the current at its limit, inside within the "
+                   f"{100 * MOTOR_LIMIT_ALLOWANCE:g} % allowance)"
+                   if abs(m["current"]) <= MOTOR_LIMIT_ALLOWANCE else "")
                 + (f"; {seeds[0]} of {seeds[1]} seeds inside all three limits" if seeds
                    else "") + ".")
     feasible = h.get("drive_feasible")
@@ -239,9 +251,10 @@ def answer_sentences(h: Mapping[str, Any]) -> list[str]:
         c, r = h["compliant_no_reflex"], h["rigid_no_reflex"]
         lower = (r - c) / r if r > 0 else math.nan
         out.append(
-            f"Passive compliance alone lowers the peak link torque by {100 * lower:.0f} % "
-            f"(compliant vs rigid, no reflex)." if lower > 0 else
-            "Passive compliance alone does not lower the peak link torque here.")
+            f"Without a reflex the compliant case sees {100 * lower:.0f} % less peak link "
+            f"torque than the rigid one." if lower > 0 else
+            "Without a reflex the compliant case does not see less peak link torque than the "
+            "rigid one.")
         best = h.get("compliant_best")
         if best:
             median, upper = (c - best["median"]) / c, (c - best["hi"]) / c
