@@ -2,17 +2,23 @@
 
     ReflexGenerator --knee_reference_offset--> ImpedanceController --voltage--> DcMotor
     (GroundReactionSensor and the torque sensor feed the ReflexGenerator's impact detector)
-    The controller's sample is an unrestricted update and `voltage` a state port, so the motor's
-    step from a sample already sees the new voltage; per plant step Python runs the motor's and
-    the transmission's updates and the motor-torque and link-torque outputs, per control sample
-    the controller's update and the torque-sensor and reflex outputs.
-    DcMotor --motor_torque--> SeriesElasticTransmission --link_torque--> MultibodyPlant (knee)
-    MultibodyPlant --state--> knee_state_selector --knee_state--> controller, transmission
-    SeriesElasticTransmission --deflection_torque--> controller; --motor_state-->
-    motor_speed_selector --motor_speed--> motor (back-EMF) and controller (current limit)
+    DcMotor --current--> MotorTorque --motor_torque--> SeriesElasticTransmission
+    SeriesElasticTransmission --motor_state--> TransmissionTorques --link_torque--> MultibodyPlant
+    MultibodyPlant --state--> knee_state_selector --knee_state--> controller, transmission,
+    transmission_torques;  TransmissionTorques --deflection_torque--> controller, reflex;
+    motor_state --> motor_speed_selector --motor_speed--> motor (back-EMF), motor_torque and
+    controller (current limit)
     MultibodyPlant --generalized_contact_forces, hip angle--> GroundReactionSensor
     everything that a drop reports --> "drop_recorder" (a sub-diagram with one named input per
     channel, multiplexed into one VectorLogSink "drop_logger") at the log period.
+
+Python runs once per plant step in each of DcMotor and SeriesElasticTransmission (their
+periodic updates) and once per control sample in ImpedanceController (its update) and in
+ReflexGenerator (the offset the controller reads; the logger's read at the same instant is a
+cache hit).  Every other output is a state port or C++ algebra (`MotorTorque`,
+`TransmissionTorques`, `GroundReactionSensor`, the selectors): the controller's sample is an
+unrestricted update and `voltage` a state port, so the motor's step from a sample already sees
+the new voltage.
 """
 
 from __future__ import annotations
@@ -25,7 +31,7 @@ from pydrake.geometry import SceneGraphConfig
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
 from pydrake.systems.framework import DiagramBuilder, TriggerType
-from pydrake.systems.primitives import Demultiplexer, MatrixGain, Multiplexer, VectorLogSink
+from pydrake.systems.primitives import MatrixGain, Multiplexer, VectorLogSink
 
 from drake_hopleg.model.ground import register_ground
 from drake_hopleg.model.kinematics import initial_hip_angle, initial_slider_height
@@ -33,9 +39,9 @@ from drake_hopleg.model.urdf import MODEL_NAME, URDF_URL, configure_parser, leg_
 from drake_hopleg.scenario import GroundConfig, LegConfig, Scenario
 from drake_hopleg.systems.controller import ControllerState, ImpedanceController
 from drake_hopleg.systems.ground_sensor import GroundReactionSensor
-from drake_hopleg.systems.motor import DcMotor
+from drake_hopleg.systems.motor import DcMotor, MotorTorque
 from drake_hopleg.systems.reflex import ReflexGenerator
-from drake_hopleg.systems.transmission import SeriesElasticTransmission
+from drake_hopleg.systems.transmission import SeriesElasticTransmission, TransmissionTorques
 
 # The columns of the drop logger, in order, with their sizes.
 LOG_CHANNELS: tuple[tuple[str, int], ...] = (
@@ -69,7 +75,9 @@ class DropDiagramHandles:
     reflex: ReflexGenerator
     controller: ImpedanceController
     motor: DcMotor
+    motor_torque: MotorTorque
     transmission: SeriesElasticTransmission
+    transmission_torques: TransmissionTorques
     ground_sensor: GroundReactionSensor
     logger: VectorLogSink
     slider: object
@@ -196,6 +204,8 @@ def make_drop_diagram(config: Scenario, *, time_step: float | None = None, meshc
     controller = builder.AddNamedSystem(
         "impedance_controller", ImpedanceController(config.controller, config.motor))
     motor = builder.AddNamedSystem("dc_motor", DcMotor(config.motor, time_step=step))
+    motor_torque = builder.AddNamedSystem("motor_torque",
+                                          MotorTorque(config.motor, time_step=step))
     transmission = builder.AddNamedSystem(
         "series_elastic_transmission",
         SeriesElasticTransmission(config.transmission, time_step=step))
@@ -211,17 +221,23 @@ def make_drop_diagram(config: Scenario, *, time_step: float | None = None, meshc
     connect(knee_state.get_output_port(), transmission.GetInputPort("knee_state"))
     connect(reflex.GetOutputPort("knee_reference_offset"),
             controller.GetInputPort("knee_reference_offset"))
-    # One evaluation of the transmission gives both torques (a C++ split, no second Python call).
-    torques = builder.AddNamedSystem("torque_split", Demultiplexer(2, 1))
-    connect(transmission.GetOutputPort("torques"), torques.get_input_port())
-    link_torque, deflection_torque = torques.get_output_port(0), torques.get_output_port(1)
+    # The torques of the spring-damper are algebra of two states: C++, no Python call.
+    torques = builder.AddNamedSystem("transmission_torques",
+                                     TransmissionTorques(config.transmission))
+    connect(transmission.GetOutputPort("motor_state"), torques.GetInputPort("motor_state"))
+    connect(knee_state.get_output_port(), torques.GetInputPort("knee_state"))
+    link_torque = torques.GetOutputPort("link_torque")
+    deflection_torque = torques.GetOutputPort("deflection_torque")
     connect(deflection_torque, controller.GetInputPort("measured_torque"))
     motor_speed = builder.AddNamedSystem("motor_speed_selector", MatrixGain(np.array([[0.0, 1.0]])))
     connect(transmission.GetOutputPort("motor_state"), motor_speed.get_input_port())
     connect(motor_speed.get_output_port(), controller.GetInputPort("motor_speed"))
     connect(controller.GetOutputPort("voltage"), motor.GetInputPort("voltage"))
     connect(motor_speed.get_output_port(), motor.GetInputPort("motor_speed"))
-    connect(motor.GetOutputPort("motor_torque"), transmission.GetInputPort("motor_torque"))
+    connect(motor.GetOutputPort("current"), motor_torque.GetInputPort("current"))
+    connect(controller.GetOutputPort("voltage"), motor_torque.GetInputPort("voltage"))
+    connect(motor_speed.get_output_port(), motor_torque.GetInputPort("motor_speed"))
+    connect(motor_torque.GetOutputPort("motor_torque"), transmission.GetInputPort("motor_torque"))
     connect(link_torque, plant.get_actuation_input_port())
     connect(plant.get_state_output_port(), hip_angle.get_input_port())
     connect(hip_angle.get_output_port(), ground_sensor.GetInputPort("hip_angle"))
@@ -271,6 +287,7 @@ def make_drop_diagram(config: Scenario, *, time_step: float | None = None, meshc
     diagram.set_name("hopleg_drop")
     handles = DropDiagramHandles(
         plant=plant, scene_graph=scene_graph, reflex=reflex, controller=controller, motor=motor,
-        transmission=transmission, ground_sensor=ground_sensor, logger=logger, slider=slider,
-        hip=hip, knee=knee, meshcat_visualizer=visualizer)
+        motor_torque=motor_torque, transmission=transmission, transmission_torques=torques,
+        ground_sensor=ground_sensor, logger=logger, slider=slider, hip=hip, knee=knee,
+        meshcat_visualizer=visualizer)
     return diagram, handles

@@ -16,9 +16,9 @@ from scipy import integrate
 
 from drake_hopleg.scenario import ControllerConfig, MotorConfig, ReflexConfig, TransmissionConfig
 from drake_hopleg.systems.controller import ImpedanceController
-from drake_hopleg.systems.motor import DcMotor
+from drake_hopleg.systems.motor import DcMotor, MotorTorque
 from drake_hopleg.systems.reflex import ReflexGenerator, filtered_pulse
-from drake_hopleg.systems.transmission import SeriesElasticTransmission
+from drake_hopleg.systems.transmission import SeriesElasticTransmission, TransmissionTorques
 
 MOTOR = MotorConfig()
 TRANSMISSION = TransmissionConfig()
@@ -70,7 +70,10 @@ def test_motor_no_load_speed_gives_zero_current():
     simulator.Initialize()
     simulator.AdvanceTo(0.01)
     assert abs(_out(motor, context, "current")[0]) < 1e-12
-    assert abs(_out(motor, context, "motor_torque")[0]) < 1e-12
+    torque = MotorTorque(MOTOR, time_step=1e-4)
+    torque_context = torque.CreateDefaultContext()
+    _fixed(torque, torque_context, current=0.0, voltage=v, motor_speed=v / KW)
+    assert abs(_out(torque, torque_context, "motor_torque")[0]) < 1e-12
     # From a nonzero current it decays to zero with L/R.
     context.get_mutable_discrete_state(0).SetFromVector([5.0])
     t0 = context.get_time()
@@ -92,10 +95,9 @@ def test_motor_steady_current_with_back_emf():
 @pytest.mark.parametrize("time_step", [1e-4, 1e-3])
 @pytest.mark.parametrize("i0,v,omega", [(0.0, 12.0, 0.0), (3.0, -8.0, 40.0), (-2.0, 30.0, -100.0)])
 def test_motor_torque_is_kt_times_mean_current_over_the_step(time_step, i0, v, omega):
-    motor = DcMotor(MOTOR, time_step=time_step)
-    context = motor.CreateDefaultContext()
-    context.get_mutable_discrete_state(0).SetFromVector([i0])
-    _fixed(motor, context, voltage=v, motor_speed=omega)
+    torque = MotorTorque(MOTOR, time_step=time_step)
+    torque_context = torque.CreateDefaultContext()
+    _fixed(torque, torque_context, current=i0, voltage=v, motor_speed=omega)
 
     # Independent: integrate [i, Q = int i] of eq. 3 over the step with tight tolerances.
     def rhs(_, x):
@@ -104,12 +106,27 @@ def test_motor_torque_is_kt_times_mean_current_over_the_step(time_step, i0, v, o
     sol = integrate.solve_ivp(rhs, (0.0, time_step), [i0, 0.0], method="DOP853",
                               rtol=1e-12, atol=1e-14)
     mean_current = sol.y[1, -1] / time_step
-    assert _out(motor, context, "motor_torque")[0] == pytest.approx(KT * mean_current, rel=1e-8,
-                                                                    abs=1e-12)
-    # ... and the step itself lands on the ODE's end value.
+    assert _out(torque, torque_context, "motor_torque")[0] == pytest.approx(
+        KT * mean_current, rel=1e-8, abs=1e-12)
+    # ... and the motor's step itself lands on the ODE's end value.
+    motor = DcMotor(MOTOR, time_step=time_step)
+    context = motor.CreateDefaultContext()
+    context.get_mutable_discrete_state(0).SetFromVector([i0])
+    _fixed(motor, context, voltage=v, motor_speed=omega)
     simulator = Simulator(motor, context)
     simulator.AdvanceTo(time_step)
     assert _out(motor, context, "current")[0] == pytest.approx(sol.y[0, -1], rel=1e-9, abs=1e-12)
+
+
+def test_motor_torque_parameters_are_set_per_context():
+    # The parameters live in the Context: a weaker motor (half K_t) gives half the torque.
+    torque = MotorTorque(MOTOR, time_step=1e-3)
+    context = torque.CreateDefaultContext()
+    _fixed(torque, context, current=2.0, voltage=12.0, motor_speed=10.0)
+    full = _out(torque, context, "motor_torque")[0]
+    weaker = MotorConfig(torque_constant=0.5 * KT)
+    torque.set_parameters(context, weaker)
+    assert _out(torque, context, "motor_torque")[0] == pytest.approx(0.5 * full, rel=1e-12)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -121,6 +138,15 @@ def _transmission(time_step=1e-3, config=TRANSMISSION):
     return system, system.CreateDefaultContext()
 
 
+def _torques(theta_m, omega_m, q, qdot, config=TRANSMISSION):
+    """(link torque, deflection torque) [N m] of `TransmissionTorques` for these states."""
+    system = TransmissionTorques(config)
+    context = system.CreateDefaultContext()
+    _fixed(system, context, motor_state=[theta_m, omega_m], knee_state=[q, qdot])
+    return (_out(system, context, "link_torque")[0],
+            _out(system, context, "deflection_torque")[0])
+
+
 @pytest.mark.parametrize("theta_knee,omega_knee,q,qdot", [
     (0.60, 0.0, 0.55, 0.0),      # theta_m/N > q: flexion torque
     (0.50, 0.0, 0.55, 0.0),      # theta_m/N < q: extension torque
@@ -128,17 +154,25 @@ def _transmission(time_step=1e-3, config=TRANSMISSION):
     (1.2, -3.0, 1.25, 4.0),
 ])
 def test_transmission_link_and_deflection_torque(theta_knee, omega_knee, q, qdot):
-    system, context = _transmission()
-    context.get_mutable_discrete_state(0).SetFromVector([N * theta_knee, N * omega_knee])
-    _fixed(system, context, motor_torque=0.0, knee_state=[q, qdot])
-    link = _out(system, context, "link_torque")[0]
-    deflection = _out(system, context, "deflection_torque")[0]
+    link, deflection = _torques(N * theta_knee, N * omega_knee, q, qdot)
     assert deflection == pytest.approx(KH * (theta_knee - q), rel=1e-12)
     assert link == pytest.approx(KH * (theta_knee - q) + DH * (omega_knee - qdot), rel=1e-12)
     if omega_knee == qdot == 0.0:
         assert np.sign(link) == np.sign(theta_knee - q)  # theta_m/N > q => flexion (tau > 0)
+    system, context = _transmission()
+    context.get_mutable_discrete_state(0).SetFromVector([N * theta_knee, N * omega_knee])
     np.testing.assert_array_equal(_out(system, context, "motor_state"),
                                   [N * theta_knee, N * omega_knee])
+
+
+def test_transmission_torque_parameters_are_set_per_context():
+    system = TransmissionTorques(TRANSMISSION)
+    context = system.CreateDefaultContext()
+    _fixed(system, context, motor_state=[N * 0.6, 0.0], knee_state=[0.55, 0.0])
+    rigid = TransmissionConfig(stiffness=6000.0)
+    system.set_parameters(context, rigid)
+    assert _out(system, context, "deflection_torque")[0] == pytest.approx(6000.0 * 0.05,
+                                                                         rel=1e-12)
 
 
 @pytest.mark.parametrize("time_step", [1e-4, 1e-3])
@@ -176,9 +210,10 @@ def test_transmission_static_equilibrium_carries_n_kt_i():
     simulator = Simulator(system, context)
     simulator.AdvanceTo(15.0)
     expected = N * KT * current  # 54.72 N m
-    assert _out(system, context, "link_torque")[0] == pytest.approx(expected, rel=1e-6)
-    assert _out(system, context, "deflection_torque")[0] == pytest.approx(expected, rel=1e-6)
-    theta_m = context.get_discrete_state(0).value()[0]
+    theta_m, omega_m = context.get_discrete_state(0).value()
+    link, deflection = _torques(theta_m, omega_m, q, 0.0)
+    assert link == pytest.approx(expected, rel=1e-6)
+    assert deflection == pytest.approx(expected, rel=1e-6)
     assert theta_m / N - q == pytest.approx(expected / KH, rel=1e-6)
 
 

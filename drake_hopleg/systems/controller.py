@@ -150,7 +150,9 @@ class ImpedanceController(LeafSystem):
         """The sample at t_k: the PD + PI law, the integral, the held and the applied voltage."""
         (Kp, Kd, kp, ki, knee_reference, voltage_limit, current_limit, back_emf_constant,
          resistance, n_s, n_a) = context.get_numeric_parameter(self._params_index).value().tolist()
-        integral = context.get_discrete_state(self._state_index).GetAtIndex(0)
+        discrete = state.get_mutable_discrete_state()
+        held = discrete.get_mutable_value(self._state_index)  # the state before the sample
+        integral = held[0]
         if n_s > 0 and self._buffer_index is not None:
             q, qdot, tau_s, _, omega_m = self._delayed_measurement(context, int(n_s))
         else:  # the common case, without the buffer (and omega_m only when it is needed)
@@ -173,20 +175,18 @@ class ImpedanceController(LeafSystem):
         saturated = v != v_unsat
         if not (saturated and (v_unsat - v) * error > 0.0):  # conditional integration
             integral += error * self._period
-        state.get_mutable_discrete_state(self._state_index).SetFromVector(
-            [integral, v, context.get_time(), tau_ref, 1.0 if saturated else 0.0])
+        held[:] = (integral, v, context.get_time(), tau_ref, 1.0 if saturated else 0.0)
         applied = v
         if self._buffer_index is not None:
             n, m = self._buffer_size, _MEASUREMENT_SIZE
-            old = context.get_discrete_state(self._buffer_index).value()
-            new = np.empty_like(old)
-            new[m:n * m] = old[:(n - 1) * m]
-            new[:m] = self._measurement(context)
-            new[n * m + 1:] = old[n * m:-1]
-            new[n * m] = v
-            state.get_mutable_discrete_state(self._buffer_index).SetFromVector(new)
+            buffer = discrete.get_mutable_value(self._buffer_index)
+            old = buffer.copy()
+            buffer[m:n * m] = old[:(n - 1) * m]
+            buffer[:m] = self._measurement(context)
+            buffer[n * m + 1:] = old[n * m:-1]
+            buffer[n * m] = v
             if n_a > 0:  # the voltage computed n_a samples ago (0 V before there was one)
                 k = int(n_a)
-                applied = new[n * m + k] if k < n else math.nan
+                applied = buffer[n * m + k] if k < n else math.nan
                 applied = 0.0 if math.isnan(applied) else applied
-        state.get_mutable_discrete_state(self._voltage_index).SetAtIndex(0, applied)
+        discrete.get_mutable_value(self._voltage_index)[0] = applied

@@ -6,7 +6,9 @@ import math
 
 import numpy as np
 from pydrake.common.containers import namedview
-from pydrake.systems.framework import BasicVector, LeafSystem, NumericParameterIndex
+from pydrake.symbolic import Variable, exp
+from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import ConstantVectorSource, Multiplexer, SymbolicVectorSystem
 
 from drake_hopleg.scenario import MotorConfig
 
@@ -32,13 +34,15 @@ class DcMotor(LeafSystem):
         i[n+1] = a i[n] + (1 - a) (v - K_w omega_m) / R,     a = exp(-R h / L),
 
     so the 0.74 ms electrical time constant is resolved exactly at any step (explicit schemes
-    are unstable at 1 ms).  The torque handed to the rotor for the coming step is K_t times the
-    *mean* current over it (exact for the same held inputs),
+    are unstable at 1 ms): one Python update per step and no Python output.  The torque handed
+    to the rotor for the coming step is K_t times the *mean* current over it (exact for the same
+    held inputs; `mean_current`),
 
         i_mean = i_ss + (i[n] - i_ss) (1 - a) L / (R h),     i_ss = (v - K_w omega_m) / R,
 
     i.e. the exact motor impulse of the step: the current settles within one 1 ms step, so
-    handing over i[n] instead would lag the torque by about half a step.
+    handing over i[n] instead would lag the torque by about half a step.  It is algebra of the
+    current, the two inputs and the parameters: `MotorTorque` computes it in C++.
 
     .. pydrake_system::
 
@@ -48,14 +52,11 @@ class DcMotor(LeafSystem):
         - motor_speed
         output_ports:
         - current
-        - motor_torque
 
     Ports (SI, positive = driving the knee towards flexion):
         voltage: terminal voltage v [V].
         motor_speed: rotor speed omega_m = dtheta_m/dt on the motor side [rad/s].
         current: armature current i [A] (the state).
-        motor_torque: electromagnetic torque K_t i_mean on the motor side over the coming step
-            [N m] (depends on voltage and motor_speed: direct feedthrough).
 
     Numeric parameters (`MotorParams`): torque_constant K_t [N m/A], back_emf_constant K_w
     [V s/rad], resistance R [ohm], inductance L [H].
@@ -76,11 +77,6 @@ class DcMotor(LeafSystem):
         self._motor_speed = self.DeclareVectorInputPort("motor_speed", 1)
         self.DeclarePeriodicDiscreteUpdateEvent(time_step, 0.0, self._update)
         self.DeclareStateOutputPort("current", self._current_state)
-        self.DeclareVectorOutputPort(
-            "motor_torque", 1, self._calc_motor_torque,
-            prerequisites_of_calc={self.discrete_state_ticket(self._current_state),
-                                   self.numeric_parameter_ticket(NumericParameterIndex(self._params_index)),
-                                   self._voltage.ticket(), self._motor_speed.ticket()})
 
     @property
     def time_step(self) -> float:
@@ -90,33 +86,86 @@ class DcMotor(LeafSystem):
         """The index of the `MotorParams` numeric parameter."""
         return self._params_index
 
-    def _coefficients(self, context) -> tuple[float, float, float, float, float]:
-        """(K_t, K_w, R, a, c): the parameters with a = exp(-R h / L) and c = (1 - a) L / (R h),
-        the weight of the initial current in the mean current of a step (computed once per
-        parameter values)."""
+    def _coefficients(self, context) -> tuple[float, float, float]:
+        """(K_w, a, (1 - a) / R) with a = exp(-R h / L), computed once per parameter values."""
         key = tuple(context.get_numeric_parameter(self._params_index).value().tolist())
         cached = self._cache.get(key)
         if cached is None:
-            Kt, Kw, R, L = key
+            _, Kw, R, L = key
             a = math.exp(-R * self._time_step / L)
-            cached = (Kt, Kw, R, a, (1.0 - a) * L / (R * self._time_step))
+            cached = (Kw, a, (1.0 - a) / R)
             self._cache[key] = cached
         return cached
 
-    def _inputs(self, context, Kw: float) -> tuple[float, float]:
-        """(i [A], v - K_w omega_m [V]) now: the current and the voltage less the back-EMF."""
-        v = self._voltage.Eval(context).item()
-        omega = self._motor_speed.Eval(context).item()
-        return context.get_discrete_state(self._current_state).GetAtIndex(0), v - Kw * omega
-
     def _update(self, context, discrete_state):
-        _, Kw, R, a, _ = self._coefficients(context)
-        i, drive = self._inputs(context, Kw)
-        discrete_state.get_mutable_vector(self._current_state).SetAtIndex(
-            0, a * i + (1.0 - a) * drive / R)
+        Kw, a, b = self._coefficients(context)
+        current = discrete_state.get_mutable_value(self._current_state)  # holds i[n] on entry
+        drive = self._voltage.Eval(context).item() - Kw * self._motor_speed.Eval(context).item()
+        current[0] = a * current[0] + b * drive
 
-    def _calc_motor_torque(self, context, output):
-        Kt, Kw, R, _, c = self._coefficients(context)
-        i, drive = self._inputs(context, Kw)
-        i_ss = drive / R
-        output.SetAtIndex(0, Kt * (i_ss + (i - i_ss) * c))
+
+def mean_current(current, voltage, motor_speed, back_emf_constant, resistance, inductance,
+                 time_step: float, *, exp=math.exp):
+    """i_mean [A], the mean current over a step of `time_step` [s] from `current` [A] with the
+    voltage [V] and the rotor speed [rad/s] held (see `DcMotor`).  Works on floats, numpy
+    arrays (exp=np.exp) and symbolic expressions (exp=pydrake.symbolic.exp)."""
+    i_ss = (voltage - back_emf_constant * motor_speed) / resistance
+    a = exp(-resistance * time_step / inductance)
+    c = (1.0 - a) * inductance / (resistance * time_step)
+    return i_ss + (current - i_ss) * c
+
+
+class MotorTorque(Diagram):
+    """The torque the motor hands to the rotor over the coming step, K_t i_mean (`DcMotor`).
+
+    A small Diagram of C++ systems (the inputs and the motor's parameters multiplexed into a
+    `SymbolicVectorSystem` of `mean_current`), so a drop evaluates it every step without a
+    Python call.  K_t, K_w, R, L are the value of its "parameters" source (a numeric parameter
+    of its Context, `set_parameters`), the same numbers as the motor's.
+
+    .. pydrake_system::
+
+        name: MotorTorque
+        input_ports:
+        - current
+        - voltage
+        - motor_speed
+        output_ports:
+        - motor_torque
+
+    Ports (SI):
+        current: i [A] (the motor's state).
+        voltage: v [V], held over the step.
+        motor_speed: omega_m [rad/s], held over the step.
+        motor_torque: K_t i_mean on the motor side [N m] (direct feedthrough).
+
+    Args:
+        motor: the default parameters.
+        time_step: the step h [s] (structural: the motor's update period).
+    """
+
+    def __init__(self, motor: MotorConfig, *, time_step: float):
+        super().__init__()
+        x = [Variable(name) for name in ("current", "voltage", "motor_speed")]
+        p = [Variable(name) for name in MotorParams._fields]
+        Kt, Kw, R, L = p
+        builder = DiagramBuilder()
+        inputs = builder.AddNamedSystem("inputs", Multiplexer([1, 1, 1, len(p)]))
+        parameters = builder.AddNamedSystem("parameters",
+                                            ConstantVectorSource(motor_params_vector(motor)))
+        law = builder.AddNamedSystem("law", SymbolicVectorSystem(
+            input=x + p, output=[Kt * mean_current(*x, Kw, R, L, time_step, exp=exp)]))
+        builder.Connect(parameters.get_output_port(), inputs.get_input_port(3))
+        builder.Connect(inputs.get_output_port(), law.get_input_port())
+        for index, name in enumerate(("current", "voltage", "motor_speed")):
+            builder.ExportInput(inputs.get_input_port(index), name)
+        builder.ExportOutput(law.get_output_port(), "motor_torque")
+        builder.BuildInto(self)
+        self._parameters = parameters
+
+    def set_parameters(self, root_context, motor: MotorConfig) -> None:
+        """Sets K_t, K_w, R, L of `motor` in the root Context of the diagram holding this (or
+        in this system's own Context)."""
+        self._parameters.get_mutable_source_value(
+            self._parameters.GetMyMutableContextFromRoot(root_context)).SetFromVector(
+            motor_params_vector(motor))

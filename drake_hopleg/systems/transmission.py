@@ -6,7 +6,14 @@ import functools
 
 import numpy as np
 from pydrake.common.containers import namedview
-from pydrake.systems.framework import BasicVector, LeafSystem, NumericParameterIndex
+from pydrake.symbolic import Variable
+from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import (
+    ConstantVectorSource,
+    Demultiplexer,
+    Multiplexer,
+    SymbolicVectorSystem,
+)
 
 from drake_hopleg.scenario import TransmissionConfig
 from drake_hopleg.systems.discretize import zoh_discretize
@@ -59,7 +66,10 @@ class SeriesElasticTransmission(LeafSystem):
     tau_s = K_h (theta_m / N - q_knee) (the paper's eq. 4), which the torque loop feeds back.
 
     The rotor state is advanced every `time_step` with the exact zero-order-hold solution of the
-    linear rotor-on-spring model for the motor torque and the knee state held over the step.
+    linear rotor-on-spring model for the motor torque and the knee state held over the step: one
+    Python update per step and no Python output.  The two torques are algebra of the rotor
+    state, the knee state and the parameters: `TransmissionTorques` computes them in C++ (the
+    drop diagram feeds it `motor_state`), and `link_torque` / `deflection_torque` after a run.
 
     .. pydrake_system::
 
@@ -68,20 +78,12 @@ class SeriesElasticTransmission(LeafSystem):
         - motor_torque
         - knee_state
         output_ports:
-        - link_torque
-        - deflection_torque
         - motor_state
-        - torques
 
     Ports (SI):
         motor_torque: K_t i on the motor side [N m].
         knee_state: [q_knee, dq_knee] [rad, rad/s] (flexion positive).
-        link_torque: tau [N m], applied to the knee actuator of the plant.
-        deflection_torque: tau_s = K_h (theta_m/N - q_knee) [N m], the torque sensor.
-        motor_state: [theta_m, omega_m] on the motor side [rad, rad/s] (the diagram selects
-            omega_m from it for the motor's back-EMF and the controller's current limit).
-        torques: [link_torque, deflection_torque] [N m] in one evaluation (the drop diagram
-            splits it: one Python call per step for both).
+        motor_state: [theta_m, omega_m] on the motor side [rad, rad/s] (the state).
 
     Numeric parameters (`TransmissionParams`): gear_ratio N [-], rotor_inertia J_m [kg m^2],
     rotor_damping B_m [N m s/rad], stiffness K_h [N m/rad], damping D_h [N m s/rad].
@@ -100,49 +102,95 @@ class SeriesElasticTransmission(LeafSystem):
         self._motor_torque = self.DeclareVectorInputPort("motor_torque", 1)
         self._knee_state = self.DeclareVectorInputPort("knee_state", 2)
         self.DeclarePeriodicDiscreteUpdateEvent(time_step, 0.0, self._update)
-        state_and_params = {self.discrete_state_ticket(self._rotor_state),
-                            self.numeric_parameter_ticket(NumericParameterIndex(self._params_index))}
-        knee = {self._knee_state.ticket()}
-        self.DeclareVectorOutputPort("link_torque", 1, self._calc_link_torque,
-                                     prerequisites_of_calc=state_and_params | knee)
-        self.DeclareVectorOutputPort("deflection_torque", 1, self._calc_deflection_torque,
-                                     prerequisites_of_calc=state_and_params | knee)
         self.DeclareStateOutputPort("motor_state", self._rotor_state)
-        self.DeclareVectorOutputPort("torques", 2, self._calc_torques,
-                                     prerequisites_of_calc=state_and_params | knee)
 
     def params_index(self) -> int:
         """The index of the `TransmissionParams` numeric parameter."""
         return self._params_index
 
     def _update(self, context, discrete_state):
-        p = tuple(context.get_numeric_parameter(self._params_index).value().tolist())
-        (a00, a01, a10, a11), (b0, b1) = _rotor_step_coefficients(*p, self._time_step)
-        theta_m, omega_m = context.get_discrete_state(self._rotor_state).value().tolist()
+        key = tuple(context.get_numeric_parameter(self._params_index).value().tolist())
+        (a00, a01, a10, a11), (b0, b1) = _rotor_step_coefficients(*key, self._time_step)
+        rotor = discrete_state.get_mutable_value(self._rotor_state)  # holds x[n] on entry
+        theta_m, omega_m = rotor.tolist()
         q, qdot = self._knee_state.Eval(context).tolist()
         u = self._motor_torque.Eval(context).item()
-        discrete_state.get_mutable_vector(self._rotor_state).SetFromVector([
-            a00 * theta_m + a01 * omega_m + b0[0] * u + b0[1] * q + b0[2] * qdot,
-            a10 * theta_m + a11 * omega_m + b1[0] * u + b1[1] * q + b1[2] * qdot])
+        rotor[:] = (a00 * theta_m + a01 * omega_m + b0[0] * u + b0[1] * q + b0[2] * qdot,
+                    a10 * theta_m + a11 * omega_m + b1[0] * u + b1[1] * q + b1[2] * qdot)
 
-    def _calc_torques(self, context, output):
-        N, _, _, Kh, Dh = context.get_numeric_parameter(self._params_index).value().tolist()
-        theta_m, omega_m = context.get_discrete_state(self._rotor_state).value().tolist()
-        q, qdot = self._knee_state.Eval(context).tolist()
-        output.SetFromVector([link_torque(N, Kh, Dh, theta_m, omega_m, q, qdot),
-                              deflection_torque(N, Kh, theta_m, q)])
 
-    def _calc_link_torque(self, context, output):
-        N, _, _, Kh, Dh = context.get_numeric_parameter(self._params_index).value().tolist()
-        theta_m, omega_m = context.get_discrete_state(self._rotor_state).value().tolist()
-        q, qdot = self._knee_state.Eval(context).tolist()
-        output.SetAtIndex(0, link_torque(N, Kh, Dh, theta_m, omega_m, q, qdot))
+TransmissionTorqueParams = namedview("TransmissionTorqueParams",
+                                     ["gear_ratio", "stiffness", "damping"])
 
-    def _calc_deflection_torque(self, context, output):
-        N, _, _, Kh, _ = context.get_numeric_parameter(self._params_index).value().tolist()
-        theta_m = context.get_discrete_state(self._rotor_state).GetAtIndex(0)
-        q = self._knee_state.Eval(context)[0]
-        output.SetAtIndex(0, deflection_torque(N, Kh, theta_m, q))
+
+def transmission_torque_params_vector(transmission: TransmissionConfig) -> np.ndarray:
+    """The numeric-parameter vector of `TransmissionTorques` (N, K_h, D_h)."""
+    t = transmission
+    return np.array([t.gear_ratio, t.stiffness, t.damping])
+
+
+class TransmissionTorques(Diagram):
+    """The torques of the series spring-damper (eq. 4): the link torque and the torque sensor.
+
+    tau   = K_h (theta_m / N - q_knee) + D_h (omega_m / N - dq_knee)     (`link_torque`)
+    tau_s = K_h (theta_m / N - q_knee)                                    (`deflection_torque`)
+
+    A small Diagram of C++ systems (the inputs multiplexed into a `SymbolicVectorSystem` of the
+    two functions, then split), so a drop evaluates the plant's actuation and the torque sensor
+    every step without a Python call.  N, K_h, D_h are numeric parameters of its "law"
+    source (a numeric parameter of its Context, `set_parameters`), the same numbers as the
+    transmission's.
+
+    .. pydrake_system::
+
+        name: TransmissionTorques
+        input_ports:
+        - motor_state
+        - knee_state
+        output_ports:
+        - link_torque
+        - deflection_torque
+
+    Ports (SI):
+        motor_state: [theta_m, omega_m] on the motor side [rad, rad/s].
+        knee_state: [q_knee, dq_knee] [rad, rad/s] (flexion positive).
+        link_torque: tau [N m], applied to the knee actuator of the plant.
+        deflection_torque: tau_s [N m], the torque sensor.
+
+    Args:
+        transmission: the default parameters.
+    """
+
+    def __init__(self, transmission: TransmissionConfig):
+        super().__init__()
+        x = [Variable(name) for name in ("theta_m", "omega_m", "q_knee", "qdot_knee")]
+        p = [Variable(name) for name in TransmissionTorqueParams._fields]
+        N, stiffness, damping = p
+        builder = DiagramBuilder()
+        inputs = builder.AddNamedSystem("inputs", Multiplexer([2, 2, len(p)]))
+        # The parameters: a C++ source whose value is a numeric parameter of the Context.
+        parameters = builder.AddNamedSystem("parameters", ConstantVectorSource(
+            transmission_torque_params_vector(transmission)))
+        law = builder.AddNamedSystem("law", SymbolicVectorSystem(
+            input=x + p, output=[link_torque(N, stiffness, damping, *x),
+                                 deflection_torque(N, stiffness, x[0], x[2])]))
+        split = builder.AddNamedSystem("split", Demultiplexer(2, 1))
+        builder.Connect(parameters.get_output_port(), inputs.get_input_port(2))
+        builder.Connect(inputs.get_output_port(), law.get_input_port())
+        builder.Connect(law.get_output_port(), split.get_input_port())
+        builder.ExportInput(inputs.get_input_port(0), "motor_state")
+        builder.ExportInput(inputs.get_input_port(1), "knee_state")
+        builder.ExportOutput(split.get_output_port(0), "link_torque")
+        builder.ExportOutput(split.get_output_port(1), "deflection_torque")
+        builder.BuildInto(self)
+        self._parameters = parameters
+
+    def set_parameters(self, root_context, transmission: TransmissionConfig) -> None:
+        """Sets N, K_h, D_h of `transmission` in the root Context of the diagram holding this
+        (or in this system's own Context)."""
+        self._parameters.get_mutable_source_value(
+            self._parameters.GetMyMutableContextFromRoot(root_context)).SetFromVector(
+            transmission_torque_params_vector(transmission))
 
 
 def link_torque(gear_ratio, stiffness, damping, theta_m, omega_m, q, qdot):

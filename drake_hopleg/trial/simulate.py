@@ -151,6 +151,8 @@ def _set_parameters(h, context, config: Scenario) -> None:
                            (h.reflex, reflex_params_vector(config.reflex))):
         system.GetMyMutableContextFromRoot(context).get_mutable_numeric_parameter(
             system.params_index()).SetFromVector(vector)
+    h.motor_torque.set_parameters(context, config.motor)
+    h.transmission_torques.set_parameters(context, config.transmission)
 
 
 class DropSimulator:
