@@ -135,11 +135,11 @@ class TransmissionTorques(Diagram):
     tau   = K_h (theta_m / N - q_knee) + D_h (omega_m / N - dq_knee)     (`link_torque`)
     tau_s = K_h (theta_m / N - q_knee)                                    (`deflection_torque`)
 
-    A small Diagram of C++ systems (the inputs multiplexed into a `SymbolicVectorSystem` of the
-    two functions, then split), so a drop evaluates the plant's actuation and the torque sensor
-    every step without a Python call.  N, K_h, D_h are numeric parameters of its "law"
-    source (a numeric parameter of its Context, `set_parameters`), the same numbers as the
-    transmission's.
+    A small Diagram of C++ systems (the inputs and the parameters multiplexed into a
+    `SymbolicVectorSystem` of the two functions, then split), so a drop evaluates the plant's
+    actuation and the torque sensor every step without a Python call.  N, K_h, D_h are the value
+    of its "parameters" source (a numeric parameter of its Context, `set_parameters`), the same
+    numbers as the transmission's.
 
     .. pydrake_system::
 
