@@ -193,3 +193,30 @@ def test_ground_reaction_force_inverts_the_contact_jacobian(q_hip, q_knee):
     f_x, f_z = ground_reaction_force(l1, q_hip, tau)
     assert f_z == F[1]
     assert f_x == pytest.approx(F[0], rel=1e-6)
+
+
+def test_a_trial_simulated_again_continues_from_its_checkpoint(monkeypatch):
+    """A late peak makes the accurate trial simulate again with fine steps before it; that pass
+    continues from the first pass's last checkpoint before the new window (after the landing)
+    instead of from the release, and gives the same trial, sample for sample."""
+    from drake_hopleg.trial import simulate
+
+    config, reflex = _landing("rigid"), (0.159, 0.327, 0.52)
+    resumed_at = []
+    checkpoint_before = simulate._Pass.checkpoint_before
+
+    def spy(self, time):
+        checkpoint = checkpoint_before(self, time)
+        resumed_at.append(None if checkpoint is None else checkpoint.time)
+        return checkpoint
+
+    monkeypatch.setattr(simulate._Pass, "checkpoint_before", spy)
+    resumed = simulate_drop(config, reflex)
+    impact = resumed.metrics.impact_time
+    assert resumed_at and all(t is not None and t > impact + 0.05 for t in resumed_at)
+    monkeypatch.setattr(simulate._Pass, "checkpoint_before", lambda self, time: None)
+    again = simulate_drop(config, reflex)
+    assert resumed.stages == again.stages
+    for name, values in again.series.as_dict().items():
+        np.testing.assert_array_equal(getattr(resumed.series, name), values, err_msg=name)
+    assert metrics_dict(resumed.metrics) == metrics_dict(again.metrics)

@@ -72,6 +72,9 @@ MAX_FINE_EXTENSION = 0.1
 # A peak link torque that still falls at the coarse step is simulated again with fine steps
 # from PEAK_LEAD before it [s].
 PEAK_LEAD = 0.015
+# After the landing the coarse stage keeps a checkpoint this often [s]: a trial simulated again
+# with a later fine window continues from the last one before it.
+CHECKPOINT_PERIOD = 0.01
 
 
 @dataclass(frozen=True)
@@ -118,6 +121,41 @@ def _with_reflex(config: Scenario, reflex) -> Scenario:
         t1, t2, theta_r = (float(x) for x in values)
         config.reflex.t1, config.reflex.t2, config.reflex.theta_r = t1, t2, theta_r
     return config
+
+
+@dataclass
+class _Checkpoint:
+    """The coarse diagram's state at `time` of an "accurate" pass, after the landing, and how far
+    the pass had come: `pieces` closed log pieces and `stages` stages before the coarse stage
+    begun at `begun` that runs through `time`."""
+
+    time: float
+    state: object  # the coarse root Context's DiscreteValues
+    pieces: int
+    stages: int
+    begun: float
+
+
+@dataclass
+class _Pass:
+    """What one pass of an "accurate" trial recorded: its log pieces, stages and checkpoints."""
+
+    pieces: list
+    stages: list
+    checkpoints: list
+
+    def checkpoint_before(self, time: float) -> _Checkpoint | None:
+        """The last checkpoint at or before `time` [s], if any."""
+        earlier = [c for c in self.checkpoints if c.time <= time + 1e-12]
+        return earlier[-1] if earlier else None
+
+    def pieces_until(self, checkpoint: _Checkpoint) -> list:
+        """The log pieces up to `checkpoint`: the closed ones, then the samples of the coarse
+        stage it is in up to its time."""
+        times, data = self.pieces[checkpoint.pieces]
+        keep = times <= checkpoint.time + 1e-12
+        before = self.pieces[:checkpoint.pieces]
+        return before + [(times[keep], data[:, keep])] if keep.any() else before
 
 
 class _StageDiagram:
@@ -226,8 +264,9 @@ class DropSimulator:
                              "(leg, ground, time steps); use simulate_drop()")
         start = time.perf_counter()
         forced: list[float] = []
+        previous = None
         while True:
-            t, data, reason, stages = self._simulate(config, forced)
+            t, data, reason, stages, previous = self._simulate(config, forced, previous)
             series = self._series(config, t, data)
             if reason or len(forced) >= MAX_FINE_WINDOWS - 1:
                 break
@@ -249,14 +288,18 @@ class DropSimulator:
             self._replay(result)
         return result
 
-    def _simulate(self, config: Scenario, forced: list[float]):
-        """Runs one trial; returns (times, logged data, failure reason, stages).
+    def _simulate(self, config: Scenario, forced: list[float], previous: _Pass | None = None):
+        """Runs one trial; returns (times, logged data, failure reason, stages, its `_Pass`).
 
         "fast": the coarse diagram to the horizon.  "accurate": the coarse diagram one control
         period at a time while the foot is in the air, until it would reach the ground within
         FINE_LEAD (the configuration extrapolated with its velocity) or a time in `forced`
         comes; then the fine diagram, a period at a time until the foot touches down and on to
         fine_window after that; then the coarse diagram to the horizon (or the next `forced`).
+
+        `previous` is the pass of the same trial without the last time in `forced`: the two are
+        the same up to that time, so this pass continues from `previous`'s last checkpoint
+        before it instead of simulating that part again.
         """
         sim, period = config.simulation, config.controller.period
         horizon, t = config.drop.horizon, flight_start_time(config)
@@ -267,7 +310,7 @@ class DropSimulator:
         if not fine_steps_apply(config):
             reason = _advance(coarse, horizon)
             times, data = coarse.log()
-            return times, data, reason, [Stage(t, horizon, sim.time_step)]
+            return times, data, reason, [Stage(t, horizon, sim.time_step)], None
         fine = self._stage_diagram(fine_time_step(config))
         fine.set_parameters(config)
         watch = _LandingWatch(config)
@@ -278,7 +321,20 @@ class DropSimulator:
             pending.insert(0, t)
         stages: list[Stage] = []
         pieces: list[tuple[np.ndarray, np.ndarray]] = []
+        checkpoints: list[_Checkpoint] = []
         current, begun, airborne, reason = coarse, t, True, ""
+        resume = previous.checkpoint_before(_on_period(forced[-1], period, math.floor)) \
+            if previous is not None and forced else None
+        if resume is not None:
+            t, begun, airborne, hold = resume.time, resume.begun, False, False
+            pieces, stages = previous.pieces_until(resume), previous.stages[:resume.stages]
+            checkpoints = [c for c in previous.checkpoints if c.time <= t + 1e-12]
+            pending = [f for f in pending if f > t - 1e-12]  # not reached at the checkpoint
+            context = coarse.simulator.get_mutable_context()
+            context.SetTime(t)
+            context.get_mutable_discrete_state().SetFrom(resume.state)
+            coarse.handles.logger.FindMutableLog(context).Clear()
+            coarse.simulator.Initialize()
         while t < horizon - 1e-12 and not reason:
             if current is coarse:
                 if pending and pending[0] <= t + 1e-12 or (airborne and watch.landing(coarse)):
@@ -289,8 +345,13 @@ class DropSimulator:
                     continue
                 if airborne:
                     t = _next_sample(t, period)
-                else:
-                    t = min([horizon] + [f for f in pending if f > t + 1e-12])
+                else:  # landed: to the horizon, a checkpoint every CHECKPOINT_PERIOD
+                    if not (checkpoints and checkpoints[-1].time >= t - 1e-12):
+                        checkpoints.append(_Checkpoint(
+                            time=t, state=coarse.simulator.get_context().get_discrete_state()
+                            .Clone(), pieces=len(pieces), stages=len(stages), begun=begun))
+                    t = min([horizon, _on_period(t + CHECKPOINT_PERIOD, period, round)]
+                            + [f for f in pending if f > t + 1e-12])
                 reason = _advance(coarse, t)
                 continue
             # The fine diagram: to the touchdown, then fine_window on.
@@ -322,7 +383,7 @@ class DropSimulator:
         _switch(current, None, stages, pieces, begun)
         times = np.concatenate([piece[0] for piece in pieces])
         data = np.concatenate([piece[1] for piece in pieces], axis=1)
-        return times, data, reason, stages
+        return times, data, reason, stages, _Pass(pieces, stages, checkpoints)
 
     def _series(self, config: Scenario, t: np.ndarray, data: np.ndarray) -> DropTimeSeries:
         s = self._slices
@@ -496,7 +557,8 @@ def _switch(source: _StageDiagram, target: _StageDiagram | None, stages: list[St
     now = context.get_time()
     if now > begun + 1e-12 or (target is None and not stages):
         t, data = source.log()
-        if pieces and t.size and t[0] <= pieces[-1][0][-1] + 1e-12:  # the hand-over sample
+        last = next((piece[0][-1] for piece in reversed(pieces) if piece[0].size), None)
+        if last is not None and t.size and t[0] <= last + 1e-12:  # the hand-over sample
             t, data = t[1:], data[:, 1:]
         pieces.append((t, data))
         stages.append(Stage(begun, now, source.handles.motor.time_step))
