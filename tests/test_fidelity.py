@@ -199,22 +199,22 @@ def test_a_trial_simulated_again_continues_from_its_checkpoint(monkeypatch):
     """A late peak makes the accurate trial simulate again with fine steps before it; that pass
     continues from the first pass's last checkpoint before the new window (after the landing)
     instead of from the release, and gives the same trial, sample for sample."""
-    from drake_hopleg.trial import simulate
+    from drake_hopleg.trial.stages import TrialPass
 
     config, reflex = _landing("rigid"), (0.159, 0.327, 0.52)
     resumed_at = []
-    checkpoint_before = simulate._Pass.checkpoint_before
+    checkpoint_before = TrialPass.checkpoint_before
 
     def spy(self, time):
         checkpoint = checkpoint_before(self, time)
         resumed_at.append(None if checkpoint is None else checkpoint.time)
         return checkpoint
 
-    monkeypatch.setattr(simulate._Pass, "checkpoint_before", spy)
+    monkeypatch.setattr(TrialPass, "checkpoint_before", spy)
     resumed = simulate_drop(config, reflex)
     impact = resumed.metrics.impact_time
     assert resumed_at and all(t is not None and t > impact + 0.05 for t in resumed_at)
-    monkeypatch.setattr(simulate._Pass, "checkpoint_before", lambda self, time: None)
+    monkeypatch.setattr(TrialPass, "checkpoint_before", lambda self, time: None)
     again = simulate_drop(config, reflex)
     assert resumed.stages == again.stages
     for name, values in again.series.as_dict().items():

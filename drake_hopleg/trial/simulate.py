@@ -19,8 +19,10 @@ copy at another one, and every result names its own (`DropResult.fidelity`, `Dro
   reflex moves the knee in the air), stays fine until fine_window after the detected touchdown
   and on while the link torque is near its peak, then coarse to the horizon.  A peak tau* that
   still falls at the coarse step, or a bounce whose torque comes near it, is simulated again with
-  fine steps before it (`MAX_FINE_WINDOWS`).  Measured: within 0.4 % of a 1e-4 s run on the four
-  reference landings of `hopleg bench`, within 1 % on random reflexes.
+  fine steps before it (`MAX_FINE_WINDOWS`), from the first pass's last checkpoint before that
+  window (`trial.stages.TrialPass`: the same trial, a fraction of the cost).  Measured: within
+  0.4 % of a 1e-4 s run on the four reference landings of `hopleg bench`, within 1 % on random
+  reflexes.
 
 Both start from the closed-form fall (`trial.flight`) shortly before touchdown when
 simulation.fast_forward_flight is set (the default).  It reproduces the simulated fall: exactly
@@ -35,7 +37,6 @@ import copy
 import dataclasses
 import math
 import time
-from dataclasses import dataclass
 
 import numpy as np
 from pydrake.systems.analysis import Simulator
@@ -49,20 +50,15 @@ from drake_hopleg.systems.reflex import reflex_params_vector, reflex_pulse
 from drake_hopleg.systems.transmission import transmission_params_vector
 from drake_hopleg.trial.flight import flight_start_time, predicted_touchdown_time, slider_fall
 from drake_hopleg.trial.metrics import DropResult, DropTimeSeries, compute_metrics
+from drake_hopleg.trial.stages import FINE_LEAD, Checkpoint, LandingWatch, Stage, TrialPass
 
 __all__ = ["FIDELITIES", "FINE_LEAD", "DropSimulator", "Stage", "get_simulator", "simulate_drop",
            "with_fidelity"]
 
-# The fine steps of an "accurate" trial start this long before a touchdown [s]: more than the
-# error of the predicted touchdown (0.1 ms with the closed-form fall, half a step with a
-# simulated fall at 1 ms).
-FINE_LEAD = 3e-3
 # At most this many fine windows per trial (the first touchdown and two bounces).
 MAX_FINE_WINDOWS = 3
 # A touchdown counts as a new impact after the foot rose this high above the ground [m].
 LIFTOFF_CLEARANCE = 1e-3
-# The fine steps start when the foot, extrapolated FINE_LEAD ahead, comes this close [m].
-LANDING_MARGIN = 2e-3
 # ... and gets fine steps when its torque comes this close (relative) to the trial's peak.
 PEAK_MARGIN = 0.1
 # After fine_window the fine steps go on while |link torque| >= NEAR_PEAK x its peak so far,
@@ -75,15 +71,6 @@ PEAK_LEAD = 0.015
 # After the landing the coarse stage keeps a checkpoint this often [s]: a trial simulated again
 # with a later fine window continues from the last one before it.
 CHECKPOINT_PERIOD = 0.01
-
-
-@dataclass(frozen=True)
-class Stage:
-    """A part [start, end] of a trial simulated at one plant step [s]."""
-
-    start: float
-    end: float
-    time_step: float
 
 
 def _on_period(t: float, period: float, rounding) -> float:
@@ -121,41 +108,6 @@ def _with_reflex(config: Scenario, reflex) -> Scenario:
         t1, t2, theta_r = (float(x) for x in values)
         config.reflex.t1, config.reflex.t2, config.reflex.theta_r = t1, t2, theta_r
     return config
-
-
-@dataclass
-class _Checkpoint:
-    """The coarse diagram's state at `time` of an "accurate" pass, after the landing, and how far
-    the pass had come: `pieces` closed log pieces and `stages` stages before the coarse stage
-    begun at `begun` that runs through `time`."""
-
-    time: float
-    state: object  # the coarse root Context's DiscreteValues
-    pieces: int
-    stages: int
-    begun: float
-
-
-@dataclass
-class _Pass:
-    """What one pass of an "accurate" trial recorded: its log pieces, stages and checkpoints."""
-
-    pieces: list
-    stages: list
-    checkpoints: list
-
-    def checkpoint_before(self, time: float) -> _Checkpoint | None:
-        """The last checkpoint at or before `time` [s], if any."""
-        earlier = [c for c in self.checkpoints if c.time <= time + 1e-12]
-        return earlier[-1] if earlier else None
-
-    def pieces_until(self, checkpoint: _Checkpoint) -> list:
-        """The log pieces up to `checkpoint`: the closed ones, then the samples of the coarse
-        stage it is in up to its time."""
-        times, data = self.pieces[checkpoint.pieces]
-        keep = times <= checkpoint.time + 1e-12
-        before = self.pieces[:checkpoint.pieces]
-        return before + [(times[keep], data[:, keep])] if keep.any() else before
 
 
 class _StageDiagram:
@@ -288,8 +240,8 @@ class DropSimulator:
             self._replay(result)
         return result
 
-    def _simulate(self, config: Scenario, forced: list[float], previous: _Pass | None = None):
-        """Runs one trial; returns (times, logged data, failure reason, stages, its `_Pass`).
+    def _simulate(self, config: Scenario, forced: list[float], previous: TrialPass | None = None):
+        """Runs one trial; returns (times, logged data, failure reason, stages, its `TrialPass`).
 
         "fast": the coarse diagram to the horizon.  "accurate": the coarse diagram one control
         period at a time while the foot is in the air, until it would reach the ground within
@@ -313,7 +265,7 @@ class DropSimulator:
             return times, data, reason, [Stage(t, horizon, sim.time_step)], None
         fine = self._stage_diagram(fine_time_step(config))
         fine.set_parameters(config)
-        watch = _LandingWatch(config)
+        watch = LandingWatch(config)
         pending = sorted(_on_period(f, period, math.floor) for f in forced)
         # A reflex that drives the knee in the air: fine steps from the start to the landing.
         hold = _reflex_in_flight(config)
@@ -321,7 +273,7 @@ class DropSimulator:
             pending.insert(0, t)
         stages: list[Stage] = []
         pieces: list[tuple[np.ndarray, np.ndarray]] = []
-        checkpoints: list[_Checkpoint] = []
+        checkpoints: list[Checkpoint] = []
         current, begun, airborne, reason = coarse, t, True, ""
         resume = previous.checkpoint_before(_on_period(forced[-1], period, math.floor)) \
             if previous is not None and forced else None
@@ -347,7 +299,7 @@ class DropSimulator:
                     t = _next_sample(t, period)
                 else:  # landed: to the horizon, a checkpoint every CHECKPOINT_PERIOD
                     if not (checkpoints and checkpoints[-1].time >= t - 1e-12):
-                        checkpoints.append(_Checkpoint(
+                        checkpoints.append(Checkpoint(
                             time=t, state=coarse.simulator.get_context().get_discrete_state()
                             .Clone(), pieces=len(pieces), stages=len(stages), begun=begun))
                     t = min([horizon, _on_period(t + CHECKPOINT_PERIOD, period, round)]
@@ -383,7 +335,7 @@ class DropSimulator:
         _switch(current, None, stages, pieces, begun)
         times = np.concatenate([piece[0] for piece in pieces])
         data = np.concatenate([piece[1] for piece in pieces], axis=1)
-        return times, data, reason, stages, _Pass(pieces, stages, checkpoints)
+        return times, data, reason, stages, TrialPass(pieces, stages, checkpoints)
 
     def _series(self, config: Scenario, t: np.ndarray, data: np.ndarray) -> DropTimeSeries:
         s = self._slices
@@ -566,35 +518,6 @@ def _switch(source: _StageDiagram, target: _StageDiagram | None, stages: list[St
         target.take_over(source)
         target.simulator.Initialize()
     return target
-
-
-class _LandingWatch:
-    """The foot's clearance above the ground from a diagram's plant state, and whether the
-    foot will reach the ground within FINE_LEAD (its configuration extrapolated with its
-    velocity, plus LANDING_MARGIN)."""
-
-    def __init__(self, config: Scenario):
-        leg = config.leg
-        self._kinematics = FootKinematics(leg.thigh_length, leg.shank_length)
-        self._radius = leg.foot_radius
-
-    def _state(self, stage: _StageDiagram):
-        plant = stage.handles.plant
-        return plant.GetPositionsAndVelocities(
-            plant.GetMyContextFromRoot(stage.simulator.get_context())).tolist()
-
-    def _clearance(self, z: float, q_hip: float, q_knee: float) -> float:
-        return z + float(self._kinematics.foot_offset(q_hip, q_knee)[1]) - self._radius
-
-    def clearance(self, stage: _StageDiagram) -> float:
-        z, q_hip, q_knee = self._state(stage)[:3]
-        return self._clearance(z, q_hip, q_knee)
-
-    def landing(self, stage: _StageDiagram) -> bool:
-        z, q_hip, q_knee, zdot, qdot_hip, qdot_knee = self._state(stage)
-        ahead = self._clearance(z + FINE_LEAD * zdot, q_hip + FINE_LEAD * qdot_hip,
-                                q_knee + FINE_LEAD * qdot_knee)
-        return min(ahead, self._clearance(z, q_hip, q_knee)) <= LANDING_MARGIN
 
 
 _SIMULATORS: dict[tuple, DropSimulator] = {}
