@@ -19,8 +19,10 @@ copy at another one, and every result names its own (`DropResult.fidelity`, `Dro
   reflex moves the knee in the air), stays fine until fine_window after the detected touchdown
   and on while the link torque is near its peak, then coarse to the horizon.  A peak tau* that
   still falls at the coarse step, or a bounce whose torque comes near it, is simulated again with
-  fine steps before it (`MAX_FINE_WINDOWS`).  Measured: within 0.4 % of a 1e-4 s run on the four
-  reference landings of `hopleg bench`, within 1 % on random reflexes.
+  fine steps before it (`MAX_FINE_WINDOWS`), from the first pass's last checkpoint before that
+  window (`trial.stages.TrialPass`: the same trial, a fraction of the cost).  Measured: within
+  0.4 % of a 1e-4 s run on the four reference landings of `hopleg bench`, within 1 % on random
+  reflexes.
 
 Both start from the closed-form fall (`trial.flight`) shortly before touchdown when
 simulation.fast_forward_flight is set (the default).  It reproduces the simulated fall: exactly
@@ -32,9 +34,9 @@ tests/test_fidelity.py).
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 import time
-from dataclasses import dataclass
 
 import numpy as np
 from pydrake.systems.analysis import Simulator
@@ -48,20 +50,15 @@ from drake_hopleg.systems.reflex import reflex_params_vector, reflex_pulse
 from drake_hopleg.systems.transmission import transmission_params_vector
 from drake_hopleg.trial.flight import flight_start_time, predicted_touchdown_time, slider_fall
 from drake_hopleg.trial.metrics import DropResult, DropTimeSeries, compute_metrics
+from drake_hopleg.trial.stages import FINE_LEAD, Checkpoint, LandingWatch, Stage, TrialPass
 
 __all__ = ["FIDELITIES", "FINE_LEAD", "DropSimulator", "Stage", "get_simulator", "simulate_drop",
            "with_fidelity"]
 
-# The fine steps of an "accurate" trial start this long before a touchdown [s]: more than the
-# error of the predicted touchdown (0.1 ms with the closed-form fall, half a step with a
-# simulated fall at 1 ms).
-FINE_LEAD = 3e-3
 # At most this many fine windows per trial (the first touchdown and two bounces).
 MAX_FINE_WINDOWS = 3
 # A touchdown counts as a new impact after the foot rose this high above the ground [m].
 LIFTOFF_CLEARANCE = 1e-3
-# The fine steps start when the foot, extrapolated FINE_LEAD ahead, comes this close [m].
-LANDING_MARGIN = 2e-3
 # ... and gets fine steps when its torque comes this close (relative) to the trial's peak.
 PEAK_MARGIN = 0.1
 # After fine_window the fine steps go on while |link torque| >= NEAR_PEAK x its peak so far,
@@ -71,15 +68,9 @@ MAX_FINE_EXTENSION = 0.1
 # A peak link torque that still falls at the coarse step is simulated again with fine steps
 # from PEAK_LEAD before it [s].
 PEAK_LEAD = 0.015
-
-
-@dataclass(frozen=True)
-class Stage:
-    """A part [start, end] of a trial simulated at one plant step [s]."""
-
-    start: float
-    end: float
-    time_step: float
+# After the landing the coarse stage keeps a checkpoint this often [s]: a trial simulated again
+# with a later fine window continues from the last one before it.
+CHECKPOINT_PERIOD = 0.01
 
 
 def _on_period(t: float, period: float, rounding) -> float:
@@ -151,6 +142,8 @@ def _set_parameters(h, context, config: Scenario) -> None:
                            (h.reflex, reflex_params_vector(config.reflex))):
         system.GetMyMutableContextFromRoot(context).get_mutable_numeric_parameter(
             system.params_index()).SetFromVector(vector)
+    h.motor_torque.set_parameters(context, config.motor)
+    h.transmission_torques.set_parameters(context, config.transmission)
 
 
 class DropSimulator:
@@ -223,8 +216,9 @@ class DropSimulator:
                              "(leg, ground, time steps); use simulate_drop()")
         start = time.perf_counter()
         forced: list[float] = []
+        previous = None
         while True:
-            t, data, reason, stages = self._simulate(config, forced)
+            t, data, reason, stages, previous = self._simulate(config, forced, previous)
             series = self._series(config, t, data)
             if reason or len(forced) >= MAX_FINE_WINDOWS - 1:
                 break
@@ -246,14 +240,18 @@ class DropSimulator:
             self._replay(result)
         return result
 
-    def _simulate(self, config: Scenario, forced: list[float]):
-        """Runs one trial; returns (times, logged data, failure reason, stages).
+    def _simulate(self, config: Scenario, forced: list[float], previous: TrialPass | None = None):
+        """Runs one trial; returns (times, logged data, failure reason, stages, its `TrialPass`).
 
         "fast": the coarse diagram to the horizon.  "accurate": the coarse diagram one control
         period at a time while the foot is in the air, until it would reach the ground within
         FINE_LEAD (the configuration extrapolated with its velocity) or a time in `forced`
         comes; then the fine diagram, a period at a time until the foot touches down and on to
         fine_window after that; then the coarse diagram to the horizon (or the next `forced`).
+
+        `previous` is the pass of the same trial without the last time in `forced`: the two are
+        the same up to that time, so this pass continues from `previous`'s last checkpoint
+        before it instead of simulating that part again.
         """
         sim, period = config.simulation, config.controller.period
         horizon, t = config.drop.horizon, flight_start_time(config)
@@ -264,10 +262,10 @@ class DropSimulator:
         if not fine_steps_apply(config):
             reason = _advance(coarse, horizon)
             times, data = coarse.log()
-            return times, data, reason, [Stage(t, horizon, sim.time_step)]
+            return times, data, reason, [Stage(t, horizon, sim.time_step)], None
         fine = self._stage_diagram(fine_time_step(config))
         fine.set_parameters(config)
-        watch = _LandingWatch(config)
+        watch = LandingWatch(config)
         pending = sorted(_on_period(f, period, math.floor) for f in forced)
         # A reflex that drives the knee in the air: fine steps from the start to the landing.
         hold = _reflex_in_flight(config)
@@ -275,7 +273,20 @@ class DropSimulator:
             pending.insert(0, t)
         stages: list[Stage] = []
         pieces: list[tuple[np.ndarray, np.ndarray]] = []
+        checkpoints: list[Checkpoint] = []
         current, begun, airborne, reason = coarse, t, True, ""
+        resume = previous.checkpoint_before(_on_period(forced[-1], period, math.floor)) \
+            if previous is not None and forced else None
+        if resume is not None:
+            t, begun, airborne, hold = resume.time, resume.begun, False, False
+            pieces, stages = previous.pieces_until(resume), previous.stages[:resume.stages]
+            checkpoints = [c for c in previous.checkpoints if c.time <= t + 1e-12]
+            pending = [f for f in pending if f > t - 1e-12]  # not reached at the checkpoint
+            context = coarse.simulator.get_mutable_context()
+            context.SetTime(t)
+            context.get_mutable_discrete_state().SetFrom(resume.state)
+            coarse.handles.logger.FindMutableLog(context).Clear()
+            coarse.simulator.Initialize()
         while t < horizon - 1e-12 and not reason:
             if current is coarse:
                 if pending and pending[0] <= t + 1e-12 or (airborne and watch.landing(coarse)):
@@ -286,8 +297,13 @@ class DropSimulator:
                     continue
                 if airborne:
                     t = _next_sample(t, period)
-                else:
-                    t = min([horizon] + [f for f in pending if f > t + 1e-12])
+                else:  # landed: to the horizon, a checkpoint every CHECKPOINT_PERIOD
+                    if not (checkpoints and checkpoints[-1].time >= t - 1e-12):
+                        checkpoints.append(Checkpoint(
+                            time=t, state=coarse.simulator.get_context().get_discrete_state()
+                            .Clone(), pieces=len(pieces), stages=len(stages), begun=begun))
+                    t = min([horizon, _on_period(t + CHECKPOINT_PERIOD, period, round)]
+                            + [f for f in pending if f > t + 1e-12])
                 reason = _advance(coarse, t)
                 continue
             # The fine diagram: to the touchdown, then fine_window on.
@@ -319,7 +335,7 @@ class DropSimulator:
         _switch(current, None, stages, pieces, begun)
         times = np.concatenate([piece[0] for piece in pieces])
         data = np.concatenate([piece[1] for piece in pieces], axis=1)
-        return times, data, reason, stages
+        return times, data, reason, stages, TrialPass(pieces, stages, checkpoints)
 
     def _series(self, config: Scenario, t: np.ndarray, data: np.ndarray) -> DropTimeSeries:
         s = self._slices
@@ -435,7 +451,22 @@ def _reflex_in_flight(config: Scenario) -> bool:
     the air, where the series spring rings at a frequency a 1 ms step does not resolve)."""
     reflex = config.reflex
     return (reflex.trigger == "time" and reflex.theta_r != 0.0 and reflex.t2 > reflex.t1
-            and reflex.t1 < predicted_touchdown_time(config))
+            and reflex.t1 < _touchdown_time(config))
+
+
+_TOUCHDOWN_TIMES: dict[tuple, float] = {}
+
+
+def _touchdown_time(config: Scenario) -> float:
+    """`predicted_touchdown_time` of `config`, solved once per leg and drop (a root search of
+    about 1 ms; the learner's trials differ only in their reflex)."""
+    key = (dataclasses.astuple(config.leg), dataclasses.astuple(config.drop))
+    touchdown = _TOUCHDOWN_TIMES.get(key)
+    if touchdown is None:
+        if len(_TOUCHDOWN_TIMES) > 1024:
+            _TOUCHDOWN_TIMES.clear()
+        touchdown = _TOUCHDOWN_TIMES[key] = predicted_touchdown_time(config)
+    return touchdown
 
 
 def _coarse_peak_time(series: DropTimeSeries, stages: list[Stage], config: Scenario
@@ -478,7 +509,8 @@ def _switch(source: _StageDiagram, target: _StageDiagram | None, stages: list[St
     now = context.get_time()
     if now > begun + 1e-12 or (target is None and not stages):
         t, data = source.log()
-        if pieces and t.size and t[0] <= pieces[-1][0][-1] + 1e-12:  # the hand-over sample
+        last = next((piece[0][-1] for piece in reversed(pieces) if piece[0].size), None)
+        if last is not None and t.size and t[0] <= last + 1e-12:  # the hand-over sample
             t, data = t[1:], data[:, 1:]
         pieces.append((t, data))
         stages.append(Stage(begun, now, source.handles.motor.time_step))
@@ -486,35 +518,6 @@ def _switch(source: _StageDiagram, target: _StageDiagram | None, stages: list[St
         target.take_over(source)
         target.simulator.Initialize()
     return target
-
-
-class _LandingWatch:
-    """The foot's clearance above the ground from a diagram's plant state, and whether the
-    foot will reach the ground within FINE_LEAD (its configuration extrapolated with its
-    velocity, plus LANDING_MARGIN)."""
-
-    def __init__(self, config: Scenario):
-        leg = config.leg
-        self._kinematics = FootKinematics(leg.thigh_length, leg.shank_length)
-        self._radius = leg.foot_radius
-
-    def _state(self, stage: _StageDiagram):
-        plant = stage.handles.plant
-        return plant.GetPositionsAndVelocities(
-            plant.GetMyContextFromRoot(stage.simulator.get_context())).tolist()
-
-    def _clearance(self, z: float, q_hip: float, q_knee: float) -> float:
-        return z + float(self._kinematics.foot_offset(q_hip, q_knee)[1]) - self._radius
-
-    def clearance(self, stage: _StageDiagram) -> float:
-        z, q_hip, q_knee = self._state(stage)[:3]
-        return self._clearance(z, q_hip, q_knee)
-
-    def landing(self, stage: _StageDiagram) -> bool:
-        z, q_hip, q_knee, zdot, qdot_hip, qdot_knee = self._state(stage)
-        ahead = self._clearance(z + FINE_LEAD * zdot, q_hip + FINE_LEAD * qdot_hip,
-                                q_knee + FINE_LEAD * qdot_knee)
-        return min(ahead, self._clearance(z, q_hip, q_knee)) <= LANDING_MARGIN
 
 
 _SIMULATORS: dict[tuple, DropSimulator] = {}
