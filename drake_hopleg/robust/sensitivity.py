@@ -12,7 +12,9 @@ sampled robot) the model function `LegOutputs` maps one sample of the uncertaint
   (`drake_hopleg.envelope`), by bracketing and bisection (`drake_hopleg.envelope.search`) at the
   fast fidelity with the final bracket verified at the accurate one.
 
-Both drops and the search run the scenario's drive; the search turns the current clamp on.
+The drop from the nominal height runs the scenario's drive as configured; the safe-height
+search turns the current clamp on (the envelope's drive rule); a search unsafe already at the
+bottom of the bracket counts as height_lo, one safe at its top as height_hi (a lower bound).
 The drop height offset of the uncertainty model is an error of the height *estimate*: the
 robot drops from h + offset while it believes h (and times its reflex for h).  With the learned
 strategy the robot lands without a reflex up to the nominal leg's passive safe height h0 and
@@ -29,7 +31,8 @@ for the max safe height (about a dozen drops per trial: base size `sobol_n_heigh
 trial on the executor, stored per chunk (`drake_hopleg.robust.indices.evaluate_design`), so a
 run resumes.  Outputs in `out_dir`: ``morris.csv`` / ``morris.md``, ``sobol.csv`` /
 ``sobol.md`` (with SALib's 95 % bootstrap confidence intervals), ``sensitivity.png`` / ``.svg``
-(the total and first-order indices as bars), ``summary.md`` and ``summary.json``.
+(the total and first-order indices as bars), ``summary.md`` and ``summary.json``
+(`drake_hopleg.robust.sensitivity_report`).
 """
 
 from __future__ import annotations
@@ -40,7 +43,6 @@ import hashlib
 import json
 import math
 import time
-from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -50,7 +52,6 @@ import numpy as np
 from drake_hopleg.envelope.point import shifted_reflex
 from drake_hopleg.envelope.search import max_safe_height, verify_safe_height
 from drake_hopleg.landing.reflex import Reflex
-from drake_hopleg.results import atomic_write_json, atomic_write_text, write_table_csv
 from drake_hopleg.robust.indices import (
     evaluate_design,
     morris_design,
@@ -59,15 +60,12 @@ from drake_hopleg.robust.indices import (
     sobol_indices,
     top_parameters,
 )
+from drake_hopleg.robust.sensitivity_report import OUTPUTS, write_outputs
 from drake_hopleg.robust.uncertainty import UncertaintyModel, load_uncertainty
 from drake_hopleg.scenario import FIDELITIES, Scenario, config_to_yaml, load_scenario
 
 __all__ = ["OUTPUTS", "STRATEGIES", "LegOutputs", "SensitivitySettings", "run_sensitivity"]
 
-# Output name -> (label, unit).
-OUTPUTS = {"tau_max": ("tau*", "N m"),
-           "peak_motor_torque": ("peak motor torque N Kt i", "N m"),
-           "max_safe_height": ("max safe drop height", "m")}
 STRATEGIES = ("none", "learned")
 MEASURES = ("all", "drop", "height")
 DROP_OUTPUTS = ("tau_max", "peak_motor_torque")
@@ -262,6 +260,7 @@ class LegOutputs:
             found = verify_safe_height(found, predicate(clamped), lo=s.height_lo,
                                        hi=s.height_hi, tol=s.height_tol)
         out["max_safe_height"] = s.height_lo if found.unsafe_at_lo else float(found.height)
+        out["safe_at_hi"] = float(found.safe_at_hi)  # the height is then a lower bound
         out["drops"] = float(sims.drops)
         return out
 
@@ -303,25 +302,10 @@ def _filled(y: np.ndarray) -> tuple[np.ndarray, int]:
     return y, int(bad.sum())
 
 
-def _format_index(value: float, conf: float, digits: int = 2) -> str:
-    return f"{value:.{digits}f} ± {conf:.{digits}f}"
-
-
-def _markdown(rows: Sequence[Mapping[str, Any]], columns: Sequence[tuple[str, str]]) -> str:
-    lines = ["| " + " | ".join(h for h, _ in columns) + " |", "|" + "---|" * len(columns)]
-    for row in rows:
-        lines.append("| " + " | ".join(str(row[key]) for _, key in columns) + " |")
-    return "\n".join(lines) + "\n"
-
-
 def _spread_text(y: np.ndarray, unit: str) -> str:
     lo, mid, hi = np.percentile(y, [5, 50, 95])
     scale, unit_text = (100.0, "cm") if unit == "m" else (1.0, unit)
     return f"median {scale * mid:.3g} {unit_text}, 5-95 % {scale * lo:.3g}-{scale * hi:.3g}"
-
-
-def _nominal_text(value: float, unit: str) -> str:
-    return f"{100.0 * value:.3g} cm" if unit == "m" else f"{value:.3g} {unit}"
 
 
 def run_sensitivity(out_dir: Path, *, quick: bool = False, seed: int = 0,
@@ -365,7 +349,8 @@ def run_sensitivity(out_dir: Path, *, quick: bool = False, seed: int = 0,
             for strategy in settings.strategies:
                 reflex = None
                 if strategy == "learned":
-                    reflex = _learned_reflex(case, config, settings, seed, out_dir, executor)
+                    reflex = _learned_reflex(case, config, settings, seed, out_dir, executor,
+                                             fresh)
                 sections.append(_analyse(case, strategy, config, model, reflex, h0, settings,
                                          seed, out_dir, executor, progress, fresh))
     finally:
@@ -378,16 +363,20 @@ def run_sensitivity(out_dir: Path, *, quick: bool = False, seed: int = 0,
     compute_s = sum(s["design_s"] for s in sections)
     summary["trials_computed"] = trials
     summary["trials_per_s"] = trials / compute_s if trials and compute_s > 0 else math.nan
-    _write_outputs(out_dir, summary)
+    write_outputs(out_dir, summary)
     return summary
 
 
 def _learned_reflex(case: str, config: Scenario, settings: SensitivitySettings, seed: int,
-                    out_dir: Path, executor) -> Reflex:
+                    out_dir: Path, executor, fresh: bool) -> Reflex:
+    """The case's reflex learned on the nominal model (`obtain_reflex`), kept in
+    ``out_dir/reflexes/`` and read back from there by a resumed run (unless `fresh`)."""
     from drake_hopleg.landing.learn import obtain_reflex
 
-    learned = obtain_reflex(case, config, reflex_dir=None, trials=settings.learning_trials,
-                            seed=seed, out_dir=out_dir / "reflexes", executor=executor)
+    folder = out_dir / "reflexes"
+    learned = obtain_reflex(case, config, reflex_dir=None if fresh else folder,
+                            trials=settings.learning_trials, seed=seed, out_dir=folder,
+                            executor=executor)
     return learned.reflex
 
 
@@ -438,161 +427,9 @@ def _analyse(case: str, strategy: str, config: Scenario, model: UncertaintyModel
             "non_finite": failed,
             "failed_drops": int(sum(np.nansum(run.outputs.get("failed", np.zeros(0)))
                                     for run in runs)),
+            "safe_at_hi": int(sum(np.nansum(run.outputs.get("safe_at_hi", np.zeros(0)))
+                                  for run in runs)),
             "trials": sum(len(run.unit) for run in runs), "trials_computed": computed,
             "drops": float(sum(np.nansum(run.outputs["drops"]) for run in runs)),
             "design_s": design_s,
             "trials_per_s": computed / design_s if computed and design_s > 0 else math.nan}
-
-
-# ----------------------------------------------------------------------------------------------
-# Tables, figure, summary.
-
-
-def _table_rows(summary: Mapping[str, Any], method: str) -> list[dict[str, Any]]:
-    rows = []
-    for section in summary["sections"]:
-        for name, entries in section[method].items():
-            for entry in entries:
-                rows.append({"case": section["case"], "strategy": section["strategy"],
-                             "output": name, **entry})
-    return rows
-
-
-def _write_outputs(out_dir: Path, summary: Mapping[str, Any]) -> None:
-    morris = _table_rows(summary, "morris")
-    sobol = _table_rows(summary, "sobol")
-    write_table_csv(out_dir / "morris.csv", morris,
-                    ["case", "strategy", "output", "rank", "parameter", "mu_star",
-                     "mu_star_conf", "mu", "sigma"])
-    write_table_csv(out_dir / "sobol.csv", sobol,
-                    ["case", "strategy", "output", "rank", "parameter", "S1", "S1_conf", "ST",
-                     "ST_conf"])
-    for row in morris:
-        scale = 100.0 if OUTPUTS[row["output"]][1] == "m" else 1.0
-        row["mu_star_text"] = _format_index(scale * row["mu_star"], scale * row["mu_star_conf"],
-                                            2 if scale == 100.0 else 1)
-        row["unit"] = "cm" if scale == 100.0 else OUTPUTS[row["output"]][1]
-    for row in sobol:
-        row["S1_text"] = _format_index(row["S1"], row["S1_conf"])
-        row["ST_text"] = _format_index(row["ST"], row["ST_conf"])
-    atomic_write_text(out_dir / "morris.md", "# Morris screening (mu* per whole range, ± 95 % "
-                      "bootstrap half-width)\n\n" + _markdown(morris, [
-                          ("leg", "case"), ("strategy", "strategy"), ("output", "output"),
-                          ("rank", "rank"), ("parameter", "parameter"),
-                          ("mu*", "mu_star_text"), ("unit", "unit")]))
-    atomic_write_text(out_dir / "sobol.md", "# Sobol' indices (± 95 % bootstrap half-width)\n\n"
-                      + _markdown(sobol, [
-                          ("leg", "case"), ("strategy", "strategy"), ("output", "output"),
-                          ("rank", "rank"), ("parameter", "parameter"), ("S1", "S1_text"),
-                          ("ST", "ST_text")]))
-    _write_figure(out_dir, summary)
-    atomic_write_json(out_dir / "summary.json", _json_ready(summary))
-    atomic_write_text(out_dir / "summary.md", summary_text(summary))
-
-
-def _json_ready(data: Any) -> Any:
-    from drake_hopleg.results import json_clean
-
-    return json_clean(data)
-
-
-def _write_figure(out_dir: Path, summary: Mapping[str, Any]) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from drake_hopleg.results import save_figure
-
-    sections = summary["sections"]
-    fig, axes = plt.subplots(len(OUTPUTS), len(sections), squeeze=False,
-                             figsize=(3.6 * len(sections), 2.6 * len(OUTPUTS)))
-    for col, section in enumerate(sections):
-        for row, (name, (label, _)) in enumerate(OUTPUTS.items()):
-            ax = axes[row][col]
-            entries = section["sobol"][name][::-1]  # largest total index on top
-            y = np.arange(len(entries))
-            ax.barh(y + 0.2, [e["ST"] for e in entries], height=0.4,
-                    xerr=[e["ST_conf"] for e in entries], label="total ST", color="tab:red")
-            ax.barh(y - 0.2, [e["S1"] for e in entries], height=0.4,
-                    xerr=[e["S1_conf"] for e in entries], label="first-order S1",
-                    color="tab:blue")
-            ax.set_yticks(y, [e["parameter"] for e in entries], fontsize=7)
-            ax.set_xlim(0.0, 1.1)
-            ax.axvline(0.0, color="k", linewidth=0.5)
-            if row == 0:
-                ax.set_title(section["label"], fontsize=9)
-            if col == 0:
-                ax.set_ylabel(label, fontsize=8)
-            if row == len(OUTPUTS) - 1:
-                ax.set_xlabel("Sobol' index [-] (95 % CI)", fontsize=8)
-    axes[0][0].legend(fontsize=7, loc="lower right")
-    fig.suptitle("Sensitivity of the landing to the unknowns of the robot (Sobol' indices)",
-                 fontsize=10)
-    fig.tight_layout()
-    save_figure(fig, out_dir, "sensitivity")
-    plt.close(fig)
-
-
-def _negligible(rows: Sequence[Mapping[str, Any]], share: float = 0.05) -> list[str]:
-    top = max((r["mu_star"] for r in rows), default=0.0)
-    return [r["parameter"] for r in rows if top > 0 and r["mu_star"] < share * top]
-
-
-def summary_text(summary: Mapping[str, Any]) -> str:
-    """The summary's Markdown: which unknowns matter most, and how much (computed sentences)."""
-    lines = ["# Sensitivity of the landing to what we do not know about the robot", ""]
-    rows = summary["uncertainty"]
-    lines.append(f"{len(rows)} uncertain parameters ({summary['settings']['uncertainty']} "
-                 "model of `robust/uncertainty.yaml`); the indices are those of the unit-cube "
-                 "designs mapped through each parameter's inverse CDF.")
-    lines += ["", "| parameter | distribution | range | unit | source |", "|---|---|---|---|---|"]
-    for r in rows:
-        span = f"{'nominal ' if r['relative'] else ''}{r['lo']:+g} .. {r['hi']:+g}" \
-            if r["relative"] else f"{r['lo']:g} .. {r['hi']:g}"
-        lines.append(f"| `{r['field']}` | {r['distribution']} | {span} | {r['unit']} | "
-                     f"{r['source']} |")
-    for section in summary["sections"]:
-        lines += ["", f"## {section['label']}", ""]
-        if section["reflex"] is not None:
-            t1, t2, theta = section["reflex"]
-            lines.append(f"Learned reflex on the nominal model: t1 = {t1 * 1e3:.0f} ms, "
-                         f"t2 = {t2 * 1e3:.0f} ms, theta_r = {theta:.2f} rad, used above the "
-                         f"nominal passive safe height {100 * section['switch_height']:.1f} cm.")
-            lines.append("")
-        for name, (label, unit) in OUTPUTS.items():
-            sobol = section["sobol"][name]
-            first, second = sobol[0], sobol[1] if len(sobol) > 1 else None
-            total_s1 = sum(max(0.0, r["S1"]) for r in sobol)
-            text = (f"- **{label}** (nominal {_nominal_text(section['nominal'][name], unit)}; "
-                    f"over the sampled robots {section['spread'][name]}): ")
-            if all(r["ST"] == 0.0 for r in sobol):
-                text += "does not vary with any of the screened unknowns."
-            else:
-                text += (f"`{first['parameter']}` matters most (total index ST = "
-                         f"{_format_index(first['ST'], first['ST_conf'])}, first-order S1 = "
-                         f"{_format_index(first['S1'], first['S1_conf'])})")
-                if second is not None:
-                    text += (f", then `{second['parameter']}` (ST = "
-                             f"{_format_index(second['ST'], second['ST_conf'])})")
-                text += (f"; the first-order effects of the {len(sobol)} parameters kept "
-                         f"explain {100 * min(total_s1, 1.0):.0f} % of its variance.")
-            negligible = _negligible(section["morris"][name])
-            if negligible:
-                text += (f" Morris: {len(negligible)} of {len(section['morris'][name])} "
-                         f"unknowns move it by less than 5 % of the largest effect "
-                         f"({', '.join(f'`{p}`' for p in negligible)}).")
-            lines.append(text)
-        bad = sum(section["non_finite"].values())
-        if bad or section["failed_drops"]:
-            lines.append(f"- {section['failed_drops']} of the {section['trials']} drops from "
-                         f"the nominal height failed; {bad} non-finite outputs were set to the "
-                         "worst finite one.")
-        lines.append(f"- {section['trials']} trials (Morris and Sobol'), "
-                     f"{section['trials_computed']} computed in this run at "
-                     f"{section['trials_per_s']:.2f} trials/s ({section['drops']:.0f} drops).")
-    lines += ["", f"Total: {summary['trials_computed']} trials computed, "
-              f"{summary['trials_per_s']:.2f} trials/s over the designs, "
-              f"{summary['elapsed_s']:.0f} s wall time (workers: {summary['workers']}, "
-              f"scheduler: {summary['scheduler']})."]
-    return "\n".join(lines) + "\n"
