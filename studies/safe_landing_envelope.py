@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import json
 import math
 import sys
 from collections.abc import Mapping, Sequence
@@ -47,14 +48,25 @@ from drake_hopleg.envelope import (
     layer_table,
     write_envelope_map,
 )
+from drake_hopleg.envelope.point import SweepSettings, sweep_base_config
 from drake_hopleg.results import (
     atomic_savefig,
+    atomic_write_json,
     atomic_write_text,
     format_table,
     write_table_csv,
 )
+from drake_hopleg.trial.safety import drive_record
 
 TITLE = "Can active impedance protect robots from landing impact?"
+SAFE_TEXT = "safe: link torque, motor torque and current inside their limits"
+
+
+def sweep_drive(records: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    """The drive the sweep ran with (`drive_record` of its base scenario), from its point
+    records' settings (`SweepSettings.current_clamp`)."""
+    clamp = records[0]["settings"]["sweep"]["current_clamp"] if records else True
+    return drive_record(sweep_base_config(SweepSettings(current_clamp=bool(clamp))))
 
 
 def read_table(path: Path) -> list[dict[str, Any]]:
@@ -87,7 +99,7 @@ def _impedance_label(kp: float, kd: float) -> str:
     return f"Kp={kp:g}, Kd={kd:g}" + (f"\n{name}" if name else "")
 
 
-def plot_heatmaps(rows: Sequence[Mapping[str, Any]], out: Path) -> None:
+def plot_heatmaps(rows: Sequence[Mapping[str, Any]], out: Path, *, drive: str = "") -> None:
     """Safe height [cm] over (Kh x impedance), one panel per strategy; hatched = unstable."""
     kh = sorted({r["kh"] for r in rows})
     impedances = sorted({(r["kp"], r["kd"]) for r in rows})
@@ -122,14 +134,14 @@ def plot_heatmaps(rows: Sequence[Mapping[str, Any]], out: Path) -> None:
         ax.set_xlabel("transmission stiffness Kh [N m/rad]")
         ax.set_title(f"reflex: {strategy}")
     fig.colorbar(image, ax=axes[0].tolist(), label="safe drop height [cm]")
-    fig.suptitle(f"{TITLE}\nsafe-landing envelope (peak link torque < 123 N m; hatched: does "
-                 "not settle; !: flagged, see envelope.csv)", fontsize=10, y=1.06)
+    fig.suptitle(f"{TITLE}\nsafe-landing envelope ({SAFE_TEXT}; {drive}; hatched: does not "
+                 "settle; !: flagged, see envelope.csv)", fontsize=10, y=1.06)
     for suffix in ("png", "svg"):
         atomic_savefig(fig, out / f"envelope_heatmaps.{suffix}", dpi=150, bbox_inches="tight")
     plt.close(fig)
 
 
-def plot_vs_kh(rows: Sequence[Mapping[str, Any]], out: Path) -> None:
+def plot_vs_kh(rows: Sequence[Mapping[str, Any]], out: Path, *, drive: str = "") -> None:
     """Safe height [cm] vs Kh: colour = strategy, line style = impedance; open = unstable."""
     impedances = sorted({(r["kp"], r["kd"]) for r in rows})
     styles = ["-", "--", ":", "-."]
@@ -157,8 +169,8 @@ def plot_vs_kh(rows: Sequence[Mapping[str, Any]], out: Path) -> None:
     ax.set_xscale("log")
     ax.set_xlabel("transmission stiffness Kh [N m/rad] (lines: the paper's 930 and 6000)")
     ax.set_ylabel("safe drop height [cm]")
-    ax.set_title(f"{TITLE}\nsafe height vs transmission stiffness (open marker: does not "
-                 "settle)", fontsize=10)
+    ax.set_title(f"{TITLE}\nsafe height vs transmission stiffness ({drive}; open marker: "
+                 "does not settle)", fontsize=10)
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=7, ncol=1, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     for suffix in ("png", "svg"):
@@ -180,10 +192,14 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"{table_path} does not exist; run without --plot-only first", file=sys.stderr)
             return 2
         rows = read_table(table_path)
+        drive_path = out / "drive.json"
+        drive = json.loads(drive_path.read_text(encoding="utf-8")) if drive_path.exists() else {}
     else:
         result = run_from_args(args)
         rows = envelope_table(result.records)
         write_table_csv(table_path, rows, TABLE_COLUMNS)
+        drive = sweep_drive(result.records)
+        atomic_write_json(out / "drive.json", drive)
         print(f"sweep: {len(result.computed)} points computed, {len(result.loaded)} loaded, "
               f"{result.elapsed_s:.1f} s")
     layers = layer_table(rows)
@@ -193,9 +209,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     print("\nwhat each layer adds (heights in m, gains in cm):")
     print(format_table(layers, LAYER_COLUMNS))
     write_envelope_map(rows, out)
-    atomic_write_text(out / "summary.md", envelope_summary(rows, layers))
-    plot_heatmaps(rows, out)
-    plot_vs_kh(rows, out)
+    label = drive.get("drive_label", "")
+    summary = envelope_summary(rows, layers)
+    if label:
+        summary += f"\nEvery point: {SAFE_TEXT}; {label}. {drive.get('drive_rule', '')}\n"
+    atomic_write_text(out / "summary.md", summary)
+    plot_heatmaps(rows, out, drive=label)
+    plot_vs_kh(rows, out, drive=label)
     print("\n" + (out / "summary.md").read_text(encoding="utf-8"))
     finite = [r for r in rows if r["safe_height_m"] is not None and math.isfinite(
         r["safe_height_m"])]

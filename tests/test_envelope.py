@@ -337,6 +337,9 @@ def test_study_quick_smoke(tmp_path):
     none, detected = rows
     assert none["strategy"] == "none" and detected["strategy"] == "detected"
     assert 0.0 < none["safe_height_m"] <= detected["safe_height_m"]
+    drive = json.loads((out / "drive.json").read_text())
+    assert drive["drive"] == "current-limited" and drive["current_limit_enabled"] is True
+    assert "drive: current-limited (|i| <= 17.9 A)" in (out / "summary.md").read_text()
     (out / "envelope_vs_kh.png").unlink()
     assert study.main(argv + ["--plot-only"]) == 0
     assert (out / "envelope_vs_kh.png").exists()
