@@ -168,7 +168,8 @@ def _tau(spread: Mapping[str, float] | None) -> str:
 
 
 def _pct(x: float) -> str:
-    return f"{100 * x:+.1f} %"
+    text = f"{100 * x:+.1f} %"
+    return "0.0 %" if text in ("+0.0 %", "-0.0 %") else text
 
 
 def _height(entry: Mapping[str, Any] | None) -> str:
