@@ -5,6 +5,7 @@ drop height for a given impact time.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 
 import numpy as np
@@ -38,11 +39,26 @@ def slider_fall(config: Scenario, t):
     return z, zdot
 
 
+_TOUCHDOWN_TIMES: dict[tuple, float] = {}
+
+
 def predicted_touchdown_time(config: Scenario) -> float:
     """Time from release to touchdown of the foot in the closed-form fall [s].
 
-    sqrt(2 h / g) without slider damping (0.2019 s for 0.2 m); slightly later with it.
+    sqrt(2 h / g) without slider damping (0.2019 s for 0.2 m); slightly later with it.  Solved
+    once per leg and drop (a root search of about 1 ms; a learner's trials differ only in
+    their reflex).
     """
+    key = (dataclasses.astuple(config.leg), dataclasses.astuple(config.drop))
+    touchdown = _TOUCHDOWN_TIMES.get(key)
+    if touchdown is None:
+        if len(_TOUCHDOWN_TIMES) > 1024:
+            _TOUCHDOWN_TIMES.clear()
+        touchdown = _TOUCHDOWN_TIMES[key] = _solve_touchdown_time(config)
+    return touchdown
+
+
+def _solve_touchdown_time(config: Scenario) -> float:
     import scipy.optimize
 
     drop = config.drop

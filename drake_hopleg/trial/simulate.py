@@ -34,7 +34,6 @@ tests/test_fidelity.py).
 from __future__ import annotations
 
 import copy
-import dataclasses
 import math
 import time
 
@@ -451,22 +450,7 @@ def _reflex_in_flight(config: Scenario) -> bool:
     the air, where the series spring rings at a frequency a 1 ms step does not resolve)."""
     reflex = config.reflex
     return (reflex.trigger == "time" and reflex.theta_r != 0.0 and reflex.t2 > reflex.t1
-            and reflex.t1 < _touchdown_time(config))
-
-
-_TOUCHDOWN_TIMES: dict[tuple, float] = {}
-
-
-def _touchdown_time(config: Scenario) -> float:
-    """`predicted_touchdown_time` of `config`, solved once per leg and drop (a root search of
-    about 1 ms; the learner's trials differ only in their reflex)."""
-    key = (dataclasses.astuple(config.leg), dataclasses.astuple(config.drop))
-    touchdown = _TOUCHDOWN_TIMES.get(key)
-    if touchdown is None:
-        if len(_TOUCHDOWN_TIMES) > 1024:
-            _TOUCHDOWN_TIMES.clear()
-        touchdown = _TOUCHDOWN_TIMES[key] = predicted_touchdown_time(config)
-    return touchdown
+            and reflex.t1 < predicted_touchdown_time(config))
 
 
 def _coarse_peak_time(series: DropTimeSeries, stages: list[Stage], config: Scenario
