@@ -8,6 +8,7 @@
     hopleg sweep      the safe-landing envelope
     hopleg view       meshcat playback of a drop (and an offline HTML file)
     hopleg reproduce  every study of the paper into one report
+    hopleg robust     sensitivity, robust reflex, held-out comparison, envelope under uncertainty
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "sweep": ("drake_hopleg.cli.sweep", "safe-landing envelope sweep"),
     "view": ("drake_hopleg.cli.view", "meshcat playback of a drop"),
     "reproduce": ("drake_hopleg.cli.reproduce", "run every study into one report"),
+    "robust": ("drake_hopleg.cli.robust", "sensitivity, robust reflex, envelope under uncertainty"),
 }
 
 

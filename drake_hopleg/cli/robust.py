@@ -1,0 +1,73 @@
+"""hopleg robust: does the landing protection survive what we do not know about the robot?
+
+Runs, into --out: the sensitivity analysis (`drake_hopleg.robust.sensitivity.run_sensitivity`,
+OUT/sensitivity), then for the compliant and rigid legs and the timed and contact-triggered
+reflex the nominal and the robust (CVaR 10 % over sampled models) reflex, their comparison on
+held-out models, and the safe-height distribution of every strategy
+(`drake_hopleg.robust.stage.run_robust`); writes OUT/summary.md.  Every sample is a task of one
+executor (--workers local processes, or a Dask cluster with --scheduler); a killed run resumes
+from what --out holds.
+
+    hopleg robust [--quick] [--workers N] [--scheduler ADDR] [--out DIR] [--seed S]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="hopleg robust", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--quick", action="store_true",
+                        help="smoke-test sizes (about a minute on 2 cores)")
+    parser.add_argument("--out", type=Path, default=Path("out/robust"), help="output folder")
+    parser.add_argument("--seed", type=int, default=0, help="run seed (>= 0)")
+    parser.add_argument("--workers", type=int, default=None,
+                        help="local worker processes (default: all cores; 1: in-process)")
+    parser.add_argument("--scheduler", default=None,
+                        help="'local' (a Dask LocalCluster of --workers) or tcp://host:port")
+    parser.add_argument("--skip-sensitivity", action="store_true",
+                        help="run the robust learning, held-out and envelope stages only")
+    parser.add_argument("--measure-scaling", action="store_true",
+                        help="also measure drops/s and the parallel efficiency on 2 local "
+                             "workers and a 2-worker Dask LocalCluster")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bars")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    if args.seed < 0:
+        print(f"hopleg robust: --seed must be >= 0, got {args.seed}", file=sys.stderr)
+        return 2
+    if args.workers is not None and args.workers < 1:
+        print(f"hopleg robust: --workers must be >= 1, got {args.workers}", file=sys.stderr)
+        return 2
+    from drake_hopleg.robust.stage import run_robust
+
+    start = time.perf_counter()
+    if not args.skip_sensitivity:
+        try:
+            from drake_hopleg.robust.sensitivity import run_sensitivity
+        except ImportError as error:
+            print(f"hopleg robust: the sensitivity stage is not available ({error}); "
+                  "running the other stages", file=sys.stderr)
+        else:
+            run_sensitivity(args.out / "sensitivity", quick=args.quick, seed=args.seed,
+                            workers=args.workers, scheduler=args.scheduler,
+                            progress=not args.no_progress)
+    results = run_robust(args.out, quick=args.quick, seed=args.seed, workers=args.workers,
+                         scheduler=args.scheduler, progress=not args.no_progress,
+                         measure_throughput=args.measure_scaling)
+    print((args.out / "summary.md").read_text(encoding="utf-8"))
+    print(f"wrote {args.out} ({results['simulations']} drops; "
+          f"{time.perf_counter() - start:.0f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
