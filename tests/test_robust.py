@@ -316,6 +316,23 @@ def test_run_robust_tiny_plan_writes_the_report_and_resumes(tmp_path):
               for r in first["reflexes"]]
     assert pulses == [(r["case"], r["trigger"], r["reflex"], r["t1"], r["t2"], r["theta_r"])
                       for r in again["reflexes"]]
+    # The study redraws the figure and the summary from robust.json alone.
+    (tmp_path / "summary.md").unlink()
+    (tmp_path / "robust_heldout.png").unlink()
+    assert _robust_study().main(["--plot-only", "--out", str(tmp_path)]) == 0
+    assert (tmp_path / "summary.md").read_text() == summary
+    assert (tmp_path / "robust_heldout.png").exists()
+
+
+def _robust_study():
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "studies" / "robust_reflex.py"
+    spec = importlib.util.spec_from_file_location("study_robust_reflex", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
 def test_cli_rejects_a_negative_seed(capsys):
@@ -323,3 +340,19 @@ def test_cli_rejects_a_negative_seed(capsys):
 
     assert main(["robust", "--seed", "-1", "--out", "unused"]) == 2
     assert "--seed must be >= 0" in capsys.readouterr().err
+
+
+def test_the_robust_loop_loads_no_pydrake():
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    code = ("import sys\nimport drake_hopleg.robust.learn, drake_hopleg.robust.samples\n"
+            "print(sum(m == 'pydrake' or m.startswith('pydrake.') for m in sys.modules))\n")
+    root = Path(__file__).resolve().parents[1]
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+        [str(root), *filter(None, [os.environ.get("PYTHONPATH")])]))
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, timeout=120, env=env, cwd=root)
+    assert run.stdout.strip() == "0"

@@ -4,9 +4,9 @@ Runs, into --out: the sensitivity analysis (`drake_hopleg.robust.sensitivity.run
 OUT/sensitivity), then for the compliant and rigid legs and the timed and contact-triggered
 reflex the nominal and the robust (CVaR 10 % over sampled models) reflex, their comparison on
 held-out models, and the safe-height distribution of every strategy
-(`drake_hopleg.robust.stage.run_robust`); writes OUT/summary.md.  Every sample is a task of one
-executor (--workers local processes, or a Dask cluster with --scheduler); a killed run resumes
-from what --out holds.
+(`drake_hopleg.robust.stage.run_robust_study`); writes OUT/summary.md.  Every sample is a
+task of one executor (--workers local processes, or a Dask cluster with --scheduler); a killed
+run resumes from what --out holds.
 
     hopleg robust [--quick] [--workers N] [--scheduler ADDR] [--out DIR] [--seed S]
 """
@@ -47,22 +47,14 @@ def main(argv: list[str] | None = None) -> int:
     if args.workers is not None and args.workers < 1:
         print(f"hopleg robust: --workers must be >= 1, got {args.workers}", file=sys.stderr)
         return 2
-    from drake_hopleg.robust.stage import run_robust
+    from drake_hopleg.robust.stage import run_robust_study
 
     start = time.perf_counter()
-    if not args.skip_sensitivity:
-        try:
-            from drake_hopleg.robust.sensitivity import run_sensitivity
-        except ImportError as error:
-            print(f"hopleg robust: the sensitivity stage is not available ({error}); "
-                  "running the other stages", file=sys.stderr)
-        else:
-            run_sensitivity(args.out / "sensitivity", quick=args.quick, seed=args.seed,
-                            workers=args.workers, scheduler=args.scheduler,
-                            progress=not args.no_progress)
-    results = run_robust(args.out, quick=args.quick, seed=args.seed, workers=args.workers,
-                         scheduler=args.scheduler, progress=not args.no_progress,
-                         measure_throughput=args.measure_scaling)
+    results = run_robust_study(args.out, quick=args.quick, seed=args.seed,
+                               workers=args.workers, scheduler=args.scheduler,
+                               progress=not args.no_progress,
+                               sensitivity=not args.skip_sensitivity,
+                               measure_throughput=args.measure_scaling)
     print((args.out / "summary.md").read_text(encoding="utf-8"))
     print(f"wrote {args.out} ({results['simulations']} drops; "
           f"{time.perf_counter() - start:.0f} s)")

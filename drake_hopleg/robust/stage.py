@@ -44,11 +44,13 @@ from drake_hopleg.robust.heldout import compare_heldout
 from drake_hopleg.robust.learn import RobustSettings
 from drake_hopleg.scenario import Scenario, load_scenario
 
-__all__ = ["CASES", "TRIGGERS", "RobustPlan", "run_robust", "write_summary"]
+__all__ = ["CASES", "TRIGGERS", "RobustPlan", "run_robust", "run_robust_study",
+           "write_summary"]
 
 CASES = ("compliant", "rigid")
 TRIGGERS = ("time", "contact")
 HELDOUT_STRATEGIES = ("none", "nominal", "robust")
+ENVELOPE_STRATEGIES = ("none", "nominal", "robust", "contact", "contact_robust")
 # Two tau* percentiles closer than this count as the same in the summary [N m].
 SAME_TAU = 0.5
 
@@ -253,6 +255,40 @@ def run_robust(out_dir: str | Path, *, quick: bool = False, seed: int = 0,
     return results
 
 
+def run_robust_study(out_dir: str | Path, *, quick: bool = False, seed: int = 0,
+                     workers: int | None = None, scheduler: str | None = None,
+                     progress: bool = True, sensitivity: bool = True,
+                     measure_throughput: bool = False) -> dict[str, Any]:
+    """The whole of `hopleg robust`: the sensitivity stage
+    (`drake_hopleg.robust.sensitivity.run_sensitivity`, into OUT/sensitivity) and then
+    `run_robust` into OUT; OUT/summary.md ends with the sensitivity summary.  The reproduce
+    stage of issue 14.
+
+    Returns:
+        The results of `run_robust`, with "sensitivity": the sensitivity stage's result (None
+        when skipped or not available).
+    """
+    sensitivity_result = None
+    if scheduler is None and workers is None:
+        workers = os.cpu_count() or 1
+    if sensitivity:
+        try:
+            from drake_hopleg.robust.sensitivity import run_sensitivity
+        except ImportError as error:
+            import sys
+
+            print(f"hopleg robust: the sensitivity stage is not available ({error}); "
+                  "running the other stages", file=sys.stderr)
+        else:
+            sensitivity_result = run_sensitivity(Path(out_dir) / "sensitivity", quick=quick,
+                                                 seed=seed, workers=workers,
+                                                 scheduler=scheduler, progress=progress)
+    results = run_robust(out_dir, quick=quick, seed=seed, workers=workers, scheduler=scheduler,
+                         progress=progress, measure_throughput=measure_throughput)
+    results["sensitivity"] = sensitivity_result
+    return results
+
+
 def heldout_rows(heldout: Mapping[str, Mapping[str, Any]]) -> list[dict[str, Any]]:
     """One row per (leg and trigger, strategy) of the held-out comparison."""
     rows = []
@@ -292,7 +328,7 @@ def plot_results(out: str | Path, results: Mapping[str, Any]) -> None:
     left.set_title("Held-out models: peak link torque")
     data, labels = [], []
     for case, heights in results["envelope_heights"].items():
-        for name in results["envelope"][case]["strategies"]:
+        for name in _ordered(results["envelope"][case]["strategies"]):
             data.append([100 * (h[name]["safe_height"] or 0.0) for h in heights])
             labels.append(f"{case}\n{name}")
     right.boxplot(data, whis=(5, 95), showfliers=False)
@@ -302,6 +338,10 @@ def plot_results(out: str | Path, results: Mapping[str, Any]) -> None:
     fig.tight_layout()
     save_figure(fig, Path(out), "robust_heldout")
     plt.close(fig)
+
+
+def _ordered(strategies: Mapping[str, Any]) -> list[str]:
+    return [name for name in ENVELOPE_STRATEGIES if name in strategies]
 
 
 def _pct(p: float) -> str:
@@ -345,7 +385,8 @@ def write_summary(path: str | Path, results: Mapping[str, Any]) -> None:
               "probability (5th percentile over the models) and the median:", ""]
     for case, result in results["envelope"].items():
         parts = []
-        for name, summary in result["strategies"].items():
+        for name in _ordered(result["strategies"]):
+            summary = result["strategies"][name]
             nominal = result["nominal"].get(name)
             nominal_text = "-" if nominal is None else f"{100 * nominal:.1f}"
             parts.append(f"{name} {100 * summary['safe_95']:.1f} cm (median "
@@ -360,6 +401,11 @@ def write_summary(path: str | Path, results: Mapping[str, Any]) -> None:
         lines.append(f"- {row['executor']} ({row['workers']} workers): "
                      f"{row['drops_per_s']:.1f} drops/s, parallel efficiency "
                      f"{100 * row['efficiency']:.0f} %")
+    sensitivity = Path(path).parent / "sensitivity" / "summary.md"
+    if sensitivity.exists():
+        text = sensitivity.read_text(encoding="utf-8").strip().splitlines()
+        lines += ["", "## Sensitivity (sensitivity/summary.md)", ""]
+        lines += [f"#{line}" if line.startswith("#") else line for line in text]
     lines.append("")
     atomic_write_text(path, "\n".join(lines))
 
