@@ -217,18 +217,22 @@ def test_chunks_resume_and_refuse_edited_or_foreign_files(tmp_path):
     again, run = run_chunks("sq", SquareTask(), values, out_dir=tmp_path, settings={"a": 1},
                             chunk=3, executor=None, progress=False)
     assert again == first and (run["computed"], run["loaded"]) == (0, 3)
-    with pytest.raises(ChunkCacheError, match="other settings"):
-        run_chunks("sq", SquareTask(), values, out_dir=tmp_path, settings={"a": 2}, chunk=3,
-                   executor=None, progress=False)
-    path = tmp_path / "sq-00001.json"
+    # Other settings: files of their own, the first ones are left alone.
+    _, run = run_chunks("sq", SquareTask(), values, out_dir=tmp_path, settings={"a": 2},
+                        chunk=3, executor=None, progress=False)
+    assert (run["computed"], run["loaded"]) == (3, 0)
+    assert len(list(tmp_path.glob("sq-*.json"))) == 6
+    path = sorted(tmp_path.glob("sq-*-00001.json"))[0]
     data = json.loads(path.read_text())
+    settings_of_path = data["settings"]
     data["results"][0]["square"] = 0.0
     path.write_text(json.dumps(data))
-    with pytest.raises(ChunkCacheError, match="sq-00001.json is corrupt or was edited"):
-        run_chunks("sq", SquareTask(), values, out_dir=tmp_path, settings={"a": 1}, chunk=3,
-                   executor=None, progress=False)
-    fresh, run = run_chunks("sq", SquareTask(), values, out_dir=tmp_path, settings={"a": 1},
-                            chunk=3, executor=None, fresh=True, progress=False)
+    with pytest.raises(ChunkCacheError, match=f"{path.name} is corrupt or was edited"):
+        run_chunks("sq", SquareTask(), values, out_dir=tmp_path, settings=settings_of_path,
+                   chunk=3, executor=None, progress=False)
+    fresh, run = run_chunks("sq", SquareTask(), values, out_dir=tmp_path,
+                            settings=settings_of_path, chunk=3, executor=None, fresh=True,
+                            progress=False)
     assert fresh == first and run["computed"] == 3
 
 
@@ -242,6 +246,18 @@ def test_chunks_on_a_process_pool_match_in_process(tmp_path):
         pooled, _ = run_chunks("sq", SquareTask(), values, out_dir=tmp_path, settings={},
                                chunk=2, executor=pool, progress=False)
     assert pooled == serial
+
+
+def test_robust_rounds_on_a_dask_cluster_match_in_process():
+    from drake_hopleg.learning.parallel import make_executor
+
+    settings = RobustSettings(trials=20, batch=10, models_per_round=3, recheck_top=0, seed=5)
+    serial = run_robust_learning(CliffTrials(), CliffModel(), SPACE, _rlpf(20),
+                                 settings=settings, progress=False)
+    with make_executor(1, "local") as dask:
+        clustered = run_robust_learning(CliffTrials(), CliffModel(), SPACE, _rlpf(20),
+                                        settings=settings, executor=dask, progress=False)
+    assert clustered.records == serial.records
 
 
 def test_safe_height_with_95_percent_probability():
@@ -317,6 +333,7 @@ def test_run_robust_tiny_plan_writes_the_report_and_resumes(tmp_path):
     assert pulses == [(r["case"], r["trigger"], r["reflex"], r["t1"], r["t2"], r["theta_r"])
                       for r in again["reflexes"]]
     # The study redraws the figure and the summary from robust.json alone.
+    summary = (tmp_path / "summary.md").read_text()
     (tmp_path / "summary.md").unlink()
     (tmp_path / "robust_heldout.png").unlink()
     assert _robust_study().main(["--plot-only", "--out", str(tmp_path)]) == 0

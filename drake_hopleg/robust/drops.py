@@ -164,6 +164,7 @@ def learn_robust_reflex(
     records_csv: str | Path | None = None,
     rechecked_csv: str | Path | None = None,
     progress: bool = False,
+    nominal: Reflex | None = None,
 ) -> tuple[LearnedReflex, RobustLearningResult, RobustRecheck | None]:
     """Learns the robust reflex of `config` with RLPF (the leg's settings, `leg_optimizer`)
     over `uncertainty` at the fast fidelity and re-checks the best at the accurate one.
@@ -178,6 +179,8 @@ def learn_robust_reflex(
         checkpoint_path, resume: the learning checkpoint (resumable).
         records_csv, rechecked_csv: optional tables of the candidates and of the re-check.
         progress: a tqdm bar.
+        nominal: the nominal reflex, re-checked with the robust candidates (the robust reflex
+            is then the nominal one where no candidate beats it on the re-check models).
 
     Returns:
         (the reflex: the accurate robust best, reward = its accurate robust score; the run;
@@ -199,12 +202,16 @@ def learn_robust_reflex(
         checked = recheck_robust(
             run, trials, uncertainty, settings=settings, executor=executor,
             out_dir=None if checkpoint_path is None else Path(checkpoint_path).parent,
-            name=f"robust_recheck_{case}")
+            name=f"robust_recheck_{case}",
+            extra=() if nominal is None else (nominal.params(),))
         params, score = checked.best_params, checked.best_score
         source = "robust, learned at 'fast', re-checked at 'accurate'"
         if rechecked_csv is not None:
             write_table_csv(rechecked_csv, list(checked.rows))
     reflex = Reflex.from_params(params)
+    if checked is not None and nominal is not None and min(
+            checked.rows, key=lambda row: row["rank"])["trial"] == -1:
+        source = "the nominal reflex (no robust candidate beat it on the re-check models)"
     learned = LearnedReflex.from_reflex(
         reflex, reward=score, trial=run.best_trial, trials=settings.trials, seed=settings.seed,
         trigger=config.reflex.trigger, source=source,

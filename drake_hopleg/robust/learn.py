@@ -56,6 +56,7 @@ __all__ = [
     "RobustSettings",
     "recheck_robust",
     "run_robust_learning",
+    "within_round_advantage",
 ]
 
 RISK_MEASURES = ("mean", "cvar")
@@ -360,21 +361,55 @@ class _RecheckTask:
         return [list(self.trials(values, list(self.params))) for values in rows]
 
 
+def within_round_advantage(records: Sequence[Mapping[str, Any]]) -> list[float]:
+    """Each record's robust score minus the mean score of its round [-].
+
+    Scores of one round share their models (common random numbers), so their differences
+    measure the reflexes; scores of different rounds also differ by the luck of the round's
+    models (a round of soft floors scores every reflex high).  Ranking by the advantage keeps
+    a lucky round from filling the re-check with its reflexes, good or not.
+    """
+    by_round: dict[int, list[float]] = {}
+    for record in records:
+        by_round.setdefault(int(record["round"]), []).append(float(record["reward"]))
+    means = {r: float(np.mean(v)) for r, v in by_round.items()}
+    return [float(record["reward"]) - means[int(record["round"])] for record in records]
+
+
 def recheck_robust(result: RobustLearningResult, trials: Any, model: ModelSampler, *,
                    settings: RobustSettings, fidelity: str = "accurate",
                    executor: Executor | None = None, out_dir: str | Path | None = None,
-                   name: str = "recheck") -> RobustRecheck:
-    """Simulates the best `settings.recheck_top` candidates of `result` (and its best modes,
-    `landing.recheck.recheck_candidates`) again with `trials.at(fidelity)` on
+                   name: str = "recheck",
+                   extra: Sequence[Mapping[str, float]] = ()) -> RobustRecheck:
+    """Simulates the best candidates of `result` again with `trials.at(fidelity)` on
     `settings.recheck_models` RECHECK-stream models, the same for every candidate, and ranks
-    them by their robust score there.  With `out_dir` every model's outcomes are stored as a
-    chunk file ``<name>-<index>.json`` (`samples.run_chunks`) and a repeated call loads them."""
+    them by their robust score there.
+
+    The candidates (`landing.recheck.recheck_candidates`): the `settings.recheck_top` best by
+    explored score with the best modes, and the `settings.recheck_top` best by advantage within
+    their round (`within_round_advantage`); plus `extra` parameter sets (e.g. the nominal
+    reflex, so that the robust choice is never worse than it on the re-check models), listed
+    with trial -1.  With `out_dir` every model's outcomes are stored as a chunk file
+    ``<name>-<index>.json`` (`samples.run_chunks`) and a repeated call loads them.
+    """
     from drake_hopleg.landing.recheck import recheck_candidates
     from drake_hopleg.robust.samples import run_chunks
 
     start = time.perf_counter()
-    chosen = recheck_candidates(result.records, result.modes, top=max(1, settings.recheck_top))
-    params = [dict(result.records[position]["params"]) for position, _ in chosen]
+    top = max(1, settings.recheck_top)
+    chosen = [position for position, _ in recheck_candidates(result.records, result.modes,
+                                                             top=top)]
+    advantage = within_round_advantage(result.records)
+    shadow = [{**record, "reward": 1.0 + a, "failed": record["failed"]}
+              for record, a in zip(result.records, advantage, strict=True)]
+    chosen += [position for position, _ in recheck_candidates(shadow, top=top)
+               if position not in chosen]
+    params = [dict(result.records[position]["params"]) for position in chosen]
+    params += [dict(p) for p in extra]
+    trial_of = [int(result.records[position]["trial"]) for position in chosen]
+    trial_of += [-1] * len(extra)
+    explored = [float(result.records[position]["reward"]) for position in chosen]
+    explored += [math.nan] * len(extra)
     models = model.sample(settings.recheck_models, seed=model_seed(settings.seed, RECHECK))
     checked = trials.at(fidelity)
     outcomes, _ = run_chunks(name, _RecheckTask(checked, tuple(params)), models,
@@ -385,10 +420,9 @@ def recheck_robust(result: RobustLearningResult, trials: Any, model: ModelSample
     order = sorted(range(len(params)), key=lambda i: (-scored[i][0], i))
     rank = {i: r for r, i in enumerate(order, start=1)}
     rows = []
-    for i, (position, _mode) in enumerate(chosen):
+    for i in range(len(params)):
         score, failed, _reason, metrics = scored[i]
-        rows.append({"trial": result.records[position]["trial"], **params[i],
-                     "explored_score": result.records[position]["reward"],
+        rows.append({"trial": trial_of[i], **params[i], "explored_score": explored[i],
                      "score": score, "failed": failed, **metrics, "rank": rank[i]})
     best = order[0]
     return RobustRecheck(rows=tuple(rows), best_params=params[best],

@@ -11,10 +11,11 @@ in-process), waits for each with a bound (watching a Dask cluster), retries a fa
 in-process, and returns the results in submission order.
 
 Chunks.  `run_chunks` spreads the models of a run over chunk tasks and stores every finished
-chunk in ``OUT/<name>-<index>.json`` atomically, with its settings, its model values and a
-content hash: a resumed run loads every stored chunk whose settings and values match, and
-computes the others.  A chunk file that is corrupt or was computed with other settings stops
-the run before anything is computed (`ChunkCacheError`, naming the file).
+chunk in ``OUT/<name>-<settings digest>-<index>.json`` atomically, with its settings, its model
+values and a content hash: a resumed run loads every stored chunk of its settings, and computes
+the others (a run with other settings, e.g. another reflex, writes files of its own).  A chunk
+file that is corrupt, edited, or holds other settings or models than its name says stops the
+run before anything is computed (`ChunkCacheError`, naming the file).
 """
 
 from __future__ import annotations
@@ -155,7 +156,7 @@ def run_chunks(name: str, fn: Callable[[list[list[float]]], list[Any]], values: 
     """Evaluates `fn` on the rows of `values`, `chunk` rows per task, storing every chunk.
 
     Args:
-        name: the stem of the chunk files (``<name>-00000.json``).
+        name: the stem of the chunk files (``<name>-<settings digest>-00000.json``).
         fn: a picklable callable: a list of model value rows -> one JSON-able result per row.
         values: the sampled models, (n, d).
         out_dir: where the chunk files go (None: nothing is stored, nothing resumed).
@@ -183,9 +184,10 @@ def run_chunks(name: str, fn: Callable[[list[list[float]]], list[Any]], values: 
         rows = []
     slices = [rows[i:i + chunk] for i in range(0, len(rows), chunk)]
     folder = None if out_dir is None else Path(out_dir)
-    paths = [None if folder is None else folder / f"{name}-{i:05d}.json"
-             for i in range(len(slices))]
     clean_settings = json_clean(dict(settings))
+    stem = f"{name}-{_digest(clean_settings)[:12]}"
+    paths = [None if folder is None else folder / f"{stem}-{i:05d}.json"
+             for i in range(len(slices))]
     stored: dict[int, list[Any]] = {}
     if not fresh:
         for index, (path, part) in enumerate(zip(paths, slices, strict=True)):

@@ -165,7 +165,7 @@ def run_robust(out_dir: str | Path, *, quick: bool = False, seed: int = 0,
                     checkpoint_path=learning_dir / f"robust_{label}.checkpoint.json",
                     resume=True, records_csv=learning_dir / f"robust_{label}.csv",
                     rechecked_csv=learning_dir / f"robust_rechecked_{label}.csv",
-                    progress=progress)
+                    progress=progress, nominal=nominal.reflex)
                 simulations += run.simulations + (
                     len(checked.rows) * checked.models if checked else 0)
                 timings["robust_learning"] += time.perf_counter() - clock
@@ -378,6 +378,8 @@ def write_summary(path: str | Path, results: Mapping[str, Any]) -> None:
             f"{_pct(none['p_over_current'])}.  Price of robustness: "
             f"{result['price_of_robustness']:+.1f} N m of tau* on the nominal model "
             f"({rob['nominal_tau']:.1f} vs {nom['nominal_tau']:.1f} N m).  "
+            + ("The robust choice is the nominal reflex itself (no robust candidate beat it "
+               "on the re-check models).  " if rob["reflex"] == nom["reflex"] else "")
             + _verdict(nom, rob, none))
     lines += ["", "## The envelope under uncertainty", "",
               "Max safe drop height per sampled model (current clamp on; bisection at 'fast', "
