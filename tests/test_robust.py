@@ -164,6 +164,13 @@ def test_common_random_numbers_within_a_round_fresh_models_across_rounds():
     assert run.round_seeds == [model_seed(7, LEARNING, r) for r in range(3)]
 
 
+def test_advantage_within_the_round():
+    from drake_hopleg.robust.learn import within_round_advantage
+
+    records = [{"round": r, "reward": x} for r, x in ((0, 0.1), (0, 0.3), (1, 0.8), (1, 0.9))]
+    assert within_round_advantage(records) == pytest.approx([-0.1, 0.1, -0.05, 0.05])
+
+
 def test_heldout_stream_is_disjoint_from_learning_and_recheck():
     for seed in (0, 1, 12345):
         learning = {model_seed(seed, LEARNING, r) for r in range(2000)}
