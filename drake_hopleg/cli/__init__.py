@@ -9,6 +9,7 @@
     hopleg view       meshcat playback of a drop (and an offline HTML file)
     hopleg explore    live explorer: sliders for the drop, the drive and the reflex
     hopleg reproduce  every study of the paper into one report
+    hopleg robust     sensitivity, robust reflex, held-out comparison, envelope under uncertainty
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "view": ("drake_hopleg.cli.view", "meshcat playback of a drop"),
     "explore": ("drake_hopleg.cli.explore", "live explorer: sliders, drop, learn, save"),
     "reproduce": ("drake_hopleg.cli.reproduce", "run every study into one report"),
+    "robust": ("drake_hopleg.cli.robust", "sensitivity, robust reflex, envelope under uncertainty"),
 }
 
 
