@@ -43,6 +43,7 @@ from drake_hopleg.robust.envelope import (
 from drake_hopleg.robust.heldout import compare_heldout
 from drake_hopleg.robust.learn import RobustSettings
 from drake_hopleg.scenario import Scenario, load_scenario
+from drake_hopleg.trial.safety import ANSWER_DRIVE, drive_label
 
 __all__ = ["CASES", "TRIGGERS", "RobustPlan", "run_robust", "run_robust_study",
            "write_summary"]
@@ -92,7 +93,9 @@ class RobustPlan:
 
 
 def _scenario(case: str, trigger: str) -> Scenario:
-    config = load_scenario(case)
+    """The case on the answer's drive (`trial.safety.ANSWER_DRIVE`, the drive rule) with the
+    reflex `trigger`."""
+    config = ANSWER_DRIVE.applied_to(load_scenario(case))
     config.reflex.trigger = trigger
     return config
 
@@ -136,7 +139,7 @@ def run_robust(out_dir: str | Path, *, quick: bool = False, seed: int = 0,
 
         plan = dataclasses.replace(plan, robust=dataclasses.replace(plan.robust, seed=seed))
     out = Path(out_dir)
-    learning_dir = out / "learning"
+    learning_dir = out / "learning" / ANSWER_DRIVE.name  # reflexes of the answer's drive
     learning_dir.mkdir(parents=True, exist_ok=True)
     uncertainty = load_uncertainty(plan.uncertainty)
     if scheduler is None and workers is None:
@@ -272,17 +275,11 @@ def run_robust_study(out_dir: str | Path, *, quick: bool = False, seed: int = 0,
     if scheduler is None and workers is None:
         workers = os.cpu_count() or 1
     if sensitivity:
-        try:
-            from drake_hopleg.robust.sensitivity import run_sensitivity
-        except ImportError as error:
-            import sys
+        from drake_hopleg.robust.sensitivity import run_sensitivity
 
-            print(f"hopleg robust: the sensitivity stage is not available ({error}); "
-                  "running the other stages", file=sys.stderr)
-        else:
-            sensitivity_result = run_sensitivity(Path(out_dir) / "sensitivity", quick=quick,
-                                                 seed=seed, workers=workers,
-                                                 scheduler=scheduler, progress=progress)
+        sensitivity_result = run_sensitivity(Path(out_dir) / "sensitivity", quick=quick,
+                                             seed=seed, workers=workers, scheduler=scheduler,
+                                             progress=progress)
     results = run_robust(out_dir, quick=quick, seed=seed, workers=workers, scheduler=scheduler,
                          progress=progress, measure_throughput=measure_throughput)
     results["sensitivity"] = sensitivity_result
@@ -361,7 +358,8 @@ def write_summary(path: str | Path, results: Mapping[str, Any]) -> None:
              f"{robust['recheck_models']} models.  Nominal reflexes: RLPF on the nominal model "
              f"({plan['nominal_trials']} trials).  All are compared on "
              f"{plan['heldout_models']} held-out models (a seed stream never used in learning), "
-             "at 'accurate'.", "", "## Held-out comparison", ""]
+             f"at 'accurate'.  Every drop: {drive_label(_scenario(CASES[0], 'time'))} (the drive "
+             "rule of the answer and the envelope).", "", "## Held-out comparison", ""]
     for label, result in results["heldout"].items():
         s = result["strategies"]
         nom, rob, none = s["nominal"], s["robust"], s["none"]
