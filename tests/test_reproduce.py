@@ -45,6 +45,8 @@ def test_run_cache_fresh_and_failures(tmp_path: Path, capsys):
     assert {name: statuses[name] for name in SUBSET.split(",")} == dict.fromkeys(
         SUBSET.split(","), "ok")
     assert statuses["fig7"] == "not run"
+    assert statuses["robust"] == "not run"
+    assert "Stage `robust`: not run (opt-in: `hopleg reproduce --stages robust`" in text
 
     # Every linked file exists; figures, playbacks and the diagram are non-trivial.
     links = re.findall(r"\]\(([^)#]+)\)", text)
@@ -141,6 +143,15 @@ def test_bad_workers_and_list(capsys):
     listed = capsys.readouterr().out
     for stage in STAGES:
         assert stage.name in listed
+
+
+def test_the_robust_stage_is_opt_in():
+    from drake_hopleg.cli.reproduce import parse_stages
+
+    default = [stage.name for stage in parse_stages(None)]
+    assert "robust" not in default and {"fig7", "claims", "envelope", "drive"} <= set(default)
+    assert [stage.name for stage in parse_stages("all")] == [stage.name for stage in STAGES]
+    assert [stage.name for stage in parse_stages("robust")] == ["robust"]
 
 
 def test_markdown_to_html():

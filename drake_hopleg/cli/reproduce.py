@@ -43,14 +43,24 @@ from drake_hopleg.reproduce.runner import (
     recover,
     run_stages,
 )
-from drake_hopleg.reproduce.stages import REPO_DIR, STAGE_BY_NAME, STAGE_NAMES, STAGES, Stage
+from drake_hopleg.reproduce.stages import (
+    DEFAULT_STAGES,
+    REPO_DIR,
+    STAGE_BY_NAME,
+    STAGE_NAMES,
+    STAGES,
+    Stage,
+)
 from drake_hopleg.reproduce.summary import publish, write_headline
 from drake_hopleg.results import atomic_write_text
 
 
 def parse_stages(text: str | None) -> list[Stage]:
-    """The stages named in a ``--stages`` value, in registry order (all when None)."""
+    """The stages named in a ``--stages`` value, in registry order (every default stage when
+    None; ``all`` adds the opt-in ones)."""
     if text is None:
+        return list(DEFAULT_STAGES)
+    if text.strip() == "all":
         return list(STAGES)
     names = [name.strip() for name in text.split(",") if name.strip()]
     if not names:
@@ -73,7 +83,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--fresh", action="store_true",
                         help="recompute the selected stages even if cached")
     parser.add_argument("--stages", help=f"comma-separated subset of: {', '.join(STAGE_NAMES)} "
-                                         "(default: all); the report still lists every stage")
+                                         "(default: all but the opt-in "
+                                         f"{', '.join(s.name for s in STAGES if not s.default)};"
+                                         " 'all': every stage); the report still lists every "
+                                         "stage")
     parser.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1),
                         help="stages run at once, each in its own process; a study with its "
                              "own --workers gets max(1, cores // N) (default: min(2, cores))")
@@ -99,7 +112,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error(f"--publish: {REPO_DIR} is not a source checkout (no README.md)")
     if args.list:
         for stage in STAGES:
-            print(f"{stage.name:<22} {stage.where:<52} {stage.title}")
+            print(f"{stage.name:<22} {stage.where:<52} {stage.title}"
+                  + ("" if stage.default else f" [{stage.opt_in_note}]"))
         return 0
     try:
         selected = parse_stages(args.stages)

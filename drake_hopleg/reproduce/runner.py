@@ -352,5 +352,6 @@ def complete_outcomes(outcomes: dict[str, StageOutcome], out: Path) -> dict[str,
                     note=f"{record.get('settings', {}).get('mode', '?')} run of "
                     f"{record.get('finished', '?')}", record=record)
             else:
-                outcomes[stage.name] = StageOutcome(stage.name, "not run")
+                outcomes[stage.name] = StageOutcome(stage.name, "not run",
+                                                    note=stage.opt_in_note)
     return outcomes

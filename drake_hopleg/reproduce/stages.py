@@ -50,6 +50,9 @@ class Stage:
         takes_workers: the study has a ``--workers N`` option (processes of its own); it gets
             the cores left per running stage, ``max(1, cores // --workers)``.
         weight: rough relative run time; heavier stages start first.
+        default: run when ``--stages`` is not given; an opt-in stage (False) runs only when
+            named, and the report says how to run it.
+        opt_in_note: for an opt-in stage, what it costs (for the report).
     """
 
     name: str
@@ -64,6 +67,8 @@ class Stage:
     dirs_from: tuple[tuple[str, str], ...] = ()
     takes_workers: bool = False
     weight: float = 1.0
+    default: bool = True
+    opt_in_note: str = ""
 
     def args(self, quick: bool) -> list[str]:
         """The arguments after ``--out DIR``."""
@@ -114,7 +119,14 @@ STAGES: tuple[Stage, ...] = (
     Stage("playback", "Meshcat playbacks of the drops (HTML)", builtin="playback",
           outputs=("*.html",), after=("fig7", "fig8_9")),
     Stage("diagram", "The drop diagram", builtin="diagram", outputs=("drop_diagram.svg",)),
+    Stage("robust", "Beyond the paper: sensitivity to model uncertainty and a robust reflex",
+          module="drake_hopleg.studies.robust_reflex",
+          outputs=("summary.md", "robust.json", "sensitivity/summary.md"), takes_workers=True,
+          weight=20.0, default=False,
+          opt_in_note="opt-in: `hopleg reproduce --stages robust` (or `hopleg robust`); about "
+                      "25 min on 2 cores, `--quick` about 1 min"),
 )
+DEFAULT_STAGES = tuple(stage for stage in STAGES if stage.default)
 STAGE_NAMES = tuple(stage.name for stage in STAGES)
 STAGE_BY_NAME = {stage.name: stage for stage in STAGES}
 
