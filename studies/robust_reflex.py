@@ -5,12 +5,12 @@ round) against the nominal reflex (RLPF on the one nominal model), for the compl
 legs, timed and contact-triggered, on held-out sampled models; and the max safe drop height of
 every strategy as a distribution over the models (the height safe with 95 % probability);
 first the sensitivity analysis (Morris, then Sobol', into OUT/sensitivity) unless
---no-sensitivity.  `drake_hopleg.robust.stage.run_robust_study` does the work (resumable, on
+--skip-sensitivity.  `drake_hopleg.robust.stage.run_robust_study` does the work (resumable, on
 --workers or a Dask --scheduler); this script runs it, or with --plot-only redraws the figure
 and summary.md from OUT/robust.json.
 
     python studies/robust_reflex.py [--quick] [--out DIR] [--workers N | --scheduler A]
-                                    [--seed S] [--no-sensitivity] [--plot-only]
+                                    [--seed S] [--skip-sensitivity] [--plot-only]
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--workers", type=int, default=None, help="local worker processes")
     parser.add_argument("--scheduler", default=None, help="'local' or tcp://host:port (Dask)")
     parser.add_argument("--seed", type=int, default=0, help="run seed (>= 0)")
-    parser.add_argument("--no-sensitivity", action="store_true",
+    parser.add_argument("--skip-sensitivity", action="store_true",
                         help="skip the sensitivity analysis (OUT/sensitivity)")
     args = parser.parse_args(argv)
     from drake_hopleg.robust.stage import (
@@ -45,7 +45,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         write_summary(args.out / "summary.md", results)
     else:
         run_robust_study(args.out, quick=args.quick, seed=args.seed, workers=args.workers,
-                         scheduler=args.scheduler, sensitivity=not args.no_sensitivity)
+                         scheduler=args.scheduler, sensitivity=not args.skip_sensitivity)
     print(f"wrote {args.out / 'summary.md'}")
     return 0
 
