@@ -372,3 +372,22 @@ def test_ctrl_c_exits_130_with_one_line_and_the_run_resumes(tmp_path):
     assert learn_main([*LEARN[:3], "--batch", "2", "--workers", "1", "--trials", str(done + 2),
                        "--resume", "--out", str(out)]) == 0
     assert len(load_checkpoint(out / "checkpoint.json")["records"]) == done + 2
+
+
+def test_finished_batches_yields_what_finishes_and_names_what_stalled():
+    import threading
+    from concurrent.futures import ThreadPoolExecutor
+
+    from drake_hopleg.learning.parallel import StalledError, finished_batches
+
+    release = threading.Event()
+    with ThreadPoolExecutor(2) as pool:
+        quick = pool.submit(lambda: 1)
+        stuck = pool.submit(release.wait)
+        seen = []
+        with pytest.raises(StalledError) as stall:
+            for done in finished_batches(pool, [quick, stuck], timeout_s=0.3):
+                seen.extend(done)
+        release.set()
+    assert seen == [quick] and stall.value.pending == {stuck}
+    assert "no task finished for 0.3 s (1 unfinished)" in str(stall.value)

@@ -12,7 +12,6 @@ finished for `point_timeout_s` stops its executor and reports the unfinished poi
 
 from __future__ import annotations
 
-import concurrent.futures
 import hashlib
 import json
 import math
@@ -31,7 +30,7 @@ from drake_hopleg.envelope.point import (
     point_config,
     sweep_base_config,
 )
-from drake_hopleg.learning.parallel import shutdown_now, wait_futures
+from drake_hopleg.learning.parallel import StalledError, finished_batches, shutdown_now
 from drake_hopleg.results import atomic_write_json, json_clean
 from drake_hopleg.scenario import Scenario, config_to_yaml, validate
 
@@ -194,21 +193,18 @@ def _finished(points: Sequence[GridPoint], evaluate: Evaluate, settings: SweepSe
                 yield point, None, f"{type(error).__name__}: {error}"
         return
     futures = {executor.submit(evaluate, point, settings, base): point for point in points}
-    pending = set(futures)
-    while pending:
-        done, pending = wait_futures(executor, pending, timeout_s=timeout_s,
-                                     return_when=concurrent.futures.FIRST_COMPLETED)
-        if not done:
-            shutdown_now(executor)
-            for future in sorted(pending, key=lambda f: futures[f].key):
-                yield futures[future], None, (f"TimeoutError: no point finished for "
-                                              f"{timeout_s:g} s; stopped")
-            return
-        for future in sorted(done, key=lambda f: futures[f].key):
-            try:
-                yield futures[future], future.result(), None
-            except Exception as error:  # noqa: BLE001
-                yield futures[future], None, f"{type(error).__name__}: {error}"
+    try:
+        for done in finished_batches(executor, futures, timeout_s=timeout_s):
+            for future in sorted(done, key=lambda f: futures[f].key):
+                try:
+                    yield futures[future], future.result(), None
+                except Exception as error:  # noqa: BLE001
+                    yield futures[future], None, f"{type(error).__name__}: {error}"
+    except StalledError as stall:
+        shutdown_now(executor)
+        for future in sorted(stall.pending, key=lambda f: futures[f].key):
+            yield futures[future], None, (f"TimeoutError: no point finished for "
+                                          f"{timeout_s:g} s; stopped")
 
 
 def run_sweep(points: Sequence[GridPoint], *, out_dir: str | os.PathLike,

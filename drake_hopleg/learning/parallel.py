@@ -30,7 +30,7 @@ import signal
 import sys
 import threading
 import time
-from collections.abc import Callable, Collection, Sequence
+from collections.abc import Callable, Collection, Iterator, Sequence
 from concurrent.futures import Executor, Future, ProcessPoolExecutor
 from typing import Any
 
@@ -39,6 +39,8 @@ __all__ = [
     "NO_WORKER_TIMEOUT_S",
     "ClusterError",
     "DaskExecutor",
+    "StalledError",
+    "finished_batches",
     "make_executor",
     "replacement_pool",
     "shutdown_now",
@@ -317,6 +319,38 @@ def wait_futures(executor: Executor | None, futures: Collection[Future], *,
         if deadline is not None and time.monotonic() >= deadline:
             return done, pending
         executor.check_cluster()
+
+
+class StalledError(TimeoutError):
+    """No future finished within the wait's timeout.
+
+    Attributes:
+        pending: the unfinished futures.
+        timeout_s: the timeout that passed [s].
+    """
+
+    def __init__(self, pending: set[Future], timeout_s: float | None) -> None:
+        super().__init__(f"no task finished for {timeout_s:g} s ({len(pending)} unfinished)")
+        self.pending = pending
+        self.timeout_s = timeout_s
+
+
+def finished_batches(executor: Executor | None, futures: Collection[Future], *,
+                     timeout_s: float | None) -> Iterator[set[Future]]:
+    """Yields the futures in the sets in which they finish (`wait_futures` with
+    FIRST_COMPLETED, so a Dask cluster is watched), until none is left.
+
+    Raises:
+        StalledError: none finished for `timeout_s`; its `pending` are the unfinished futures.
+        ClusterError: as `wait_futures`.
+    """
+    pending = set(futures)
+    while pending:
+        done, pending = wait_futures(executor, pending, timeout_s=timeout_s,
+                                     return_when=concurrent.futures.FIRST_COMPLETED)
+        if not done:
+            raise StalledError(pending, timeout_s)
+        yield done
 
 
 def shutdown_now(executor: Executor | None) -> None:

@@ -20,7 +20,6 @@ model function, the tests an analytic one (the Ishigami function).
 
 from __future__ import annotations
 
-import concurrent.futures
 import hashlib
 import json
 import math
@@ -34,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from drake_hopleg.learning.parallel import shutdown_now, wait_futures
+from drake_hopleg.learning.parallel import StalledError, finished_batches, shutdown_now
 from drake_hopleg.results import atomic_write_json
 from drake_hopleg.robust.uncertainty import UncertaintyModel
 
@@ -243,18 +242,16 @@ def evaluate_design(function: ModelFunction, model: UncertaintyModel, unit: np.n
                 bar.update(1)
         else:
             futures = {executor.submit(function, values[i]): i for i in todo}
-            pending = set(futures)
-            while pending:
-                done, pending = wait_futures(executor, pending, timeout_s=timeout_s,
-                                             return_when=concurrent.futures.FIRST_COMPLETED)
-                if not done:
-                    shutdown_now(executor)
-                    raise TimeoutError(f"{label}: no trial finished for {timeout_s:g} s; "
-                                       f"stopped ({len(pending)} unfinished, the finished "
-                                       f"chunks are stored in {store})")
-                for future in done:
-                    finish(futures[future], future.result())
-                    bar.update(1)
+            try:
+                for done in finished_batches(executor, futures, timeout_s=timeout_s):
+                    for future in done:
+                        finish(futures[future], future.result())
+                        bar.update(1)
+            except StalledError as stall:
+                shutdown_now(executor)
+                raise TimeoutError(f"{label}: no trial finished for {timeout_s:g} s; stopped "
+                                   f"({len(stall.pending)} unfinished, the finished chunks "
+                                   f"are stored in {store})") from None
     names = sorted({name for out in results for name in out})
     outputs = {name: np.array([out.get(name, math.nan) for out in results]) for name in names}
     return DesignRun(unit=unit, values=values, outputs=outputs, computed=len(todo),

@@ -20,7 +20,6 @@ run before anything is computed (`ChunkCacheError`, naming the file).
 
 from __future__ import annotations
 
-import concurrent.futures
 import hashlib
 import json
 import time
@@ -31,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from drake_hopleg.learning.parallel import wait_futures
+from drake_hopleg.learning.parallel import StalledError, finished_batches
 from drake_hopleg.results import atomic_write_json, json_clean
 
 __all__ = [
@@ -94,25 +93,22 @@ def gather(fn: Callable[..., Any], tasks: Sequence[tuple[Any, ...]], *,
     futures: dict[Future, int] = {}
     for index, task in enumerate(tasks):
         futures[executor.submit(fn, *task)] = index
-    pending = set(futures)
     retry: list[int] = []
-    while pending:
-        done, pending = wait_futures(executor, pending, timeout_s=timeout_s,
-                                     return_when=concurrent.futures.FIRST_COMPLETED)
-        if not done:  # nothing answered within timeout_s: the rest runs here
-            retry.extend(futures[f] for f in pending)
-            for future in pending:
-                future.cancel()
-            break
-        for future in done:
-            index = futures[future]
-            try:
-                results[index] = future.result()
-            except Exception:  # noqa: BLE001 - a lost worker or a broken pool: again, here
-                retry.append(index)
-                continue
-            if on_result is not None:
-                on_result(index, results[index])
+    try:
+        for done in finished_batches(executor, futures, timeout_s=timeout_s):
+            for future in done:
+                index = futures[future]
+                try:
+                    results[index] = future.result()
+                except Exception:  # noqa: BLE001 - a lost worker or a broken pool: again, here
+                    retry.append(index)
+                    continue
+                if on_result is not None:
+                    on_result(index, results[index])
+    except StalledError as stall:  # nothing answered within timeout_s: the rest runs here
+        retry.extend(futures[f] for f in stall.pending)
+        for future in stall.pending:
+            future.cancel()
     for index in sorted(retry):
         results[index] = fn(*tasks[index])
         if on_result is not None:
