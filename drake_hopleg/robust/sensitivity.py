@@ -332,6 +332,7 @@ def run_sensitivity(out_dir: Path, *, quick: bool = False, seed: int = 0,
         nominal outputs, the Morris and Sobol' rows, trials and timings.
     """
     from drake_hopleg.learning.parallel import make_executor
+    from drake_hopleg.robust.samples import RECYCLE_MODELS
 
     start = time.perf_counter()
     settings = settings if settings is not None else (
@@ -340,7 +341,7 @@ def run_sensitivity(out_dir: Path, *, quick: bool = False, seed: int = 0,
     out_dir.mkdir(parents=True, exist_ok=True)
     full_model = load_uncertainty(settings.uncertainty)
     model = full_model if settings.parameters is None else full_model.subset(settings.parameters)
-    executor = make_executor(workers, scheduler)
+    executor = make_executor(workers, scheduler, max_tasks_per_child=RECYCLE_MODELS)
     sections: list[dict[str, Any]] = []
     try:
         for case in settings.cases:

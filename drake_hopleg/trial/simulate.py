@@ -33,6 +33,7 @@ tests/test_fidelity.py).
 
 from __future__ import annotations
 
+import collections
 import copy
 import math
 import time
@@ -504,16 +505,25 @@ def _switch(source: _StageDiagram, target: _StageDiagram | None, stages: list[St
     return target
 
 
-_SIMULATORS: dict[tuple, DropSimulator] = {}
+_SIMULATORS: collections.OrderedDict[tuple, DropSimulator] = collections.OrderedDict()
+MAX_SIMULATORS = 8  # structures kept per process; a study of sampled robots meets thousands
 
 
 def get_simulator(config: Scenario) -> DropSimulator:
-    """The process-wide `DropSimulator` for the structure of `config` (built on first use)."""
+    """The process-wide `DropSimulator` for the structure of `config` (built on first use).
+
+    The `MAX_SIMULATORS` most recently used structures are kept; older ones are dropped, so a
+    process that simulates many different legs or grounds does not grow without bound.
+    """
     key = structural_key(config)
     simulator = _SIMULATORS.get(key)
     if simulator is None:
         simulator = DropSimulator(config)
         _SIMULATORS[key] = simulator
+        while len(_SIMULATORS) > MAX_SIMULATORS:
+            _SIMULATORS.popitem(last=False)
+    else:
+        _SIMULATORS.move_to_end(key)
     return simulator
 
 
