@@ -391,22 +391,3 @@ def test_finished_batches_yields_what_finishes_and_names_what_stalled():
         release.set()
     assert seen == [quick] and stall.value.pending == {stuck}
     assert "no task finished for 0.3 s (1 unfinished)" in str(stall.value)
-
-
-def _pid(_: int) -> int:
-    import os
-
-    return os.getpid()
-
-
-def test_a_pool_with_max_tasks_per_child_replaces_its_workers():
-    from drake_hopleg.learning.parallel import make_executor
-
-    with pytest.raises(ValueError, match="max_tasks_per_child must be an integer >= 1"):
-        make_executor(2, max_tasks_per_child=0)
-    executor = make_executor(1, max_tasks_per_child=2)
-    try:
-        pids = [executor.submit(_pid, i).result(timeout=60) for i in range(6)]
-    finally:
-        executor.shutdown(wait=True)
-    assert len(set(pids)) == 3  # a new worker every two tasks

@@ -88,13 +88,10 @@ def _pool_initializer(parent_pid: int, initializer: Callable[..., Any] | None,
 
 
 def _process_pool(workers: int, initializer: Callable[..., Any] | None,
-                  initargs: Sequence[Any], max_tasks_per_child: int | None = None
-                  ) -> ProcessPoolExecutor:
-    # Python refuses max_tasks_per_child with "fork"; "spawn" keeps the workers our children.
-    context = multiprocessing.get_context("fork" if max_tasks_per_child is None else "spawn")
-    return ProcessPoolExecutor(workers, mp_context=context, initializer=_pool_initializer,
-                               initargs=(os.getpid(), initializer, tuple(initargs)),
-                               max_tasks_per_child=max_tasks_per_child)
+                  initargs: Sequence[Any]) -> ProcessPoolExecutor:
+    return ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("fork"),
+                               initializer=_pool_initializer,
+                               initargs=(os.getpid(), initializer, tuple(initargs)))
 
 
 class DaskExecutor(Executor):
@@ -180,7 +177,6 @@ def make_executor(
     no_worker_timeout_s: float = NO_WORKER_TIMEOUT_S,
     initializer: Callable[..., Any] | None = None,
     initargs: Sequence[Any] = (),
-    max_tasks_per_child: int | None = None,
 ) -> Executor | None:
     """Builds the executor for command-line options --workers / --scheduler.
 
@@ -195,15 +191,9 @@ def make_executor(
         initializer: optional warm-up ``initializer(*initargs)`` run once in every worker: the
             process pool's initializer, or `Client.run` on the Dask workers present at start.
         initargs: its (picklable) arguments.
-        max_tasks_per_child: a local pool's worker is replaced after this many tasks (None:
-            never).  For work that builds a new diagram per task (pydrake does not free every
-            diagram it built, about 5 MB each); the pool then starts its workers with "spawn"
-            (each imports the package afresh), so `initializer` warms them.  A Dask cluster
-            recycles its workers itself (``dask worker --lifetime``).
 
     Returns:
-        None (serial), a ProcessPoolExecutor (fork context, or spawn with
-        max_tasks_per_child), or a `DaskExecutor`.  Shut it down
+        None (serial), a ProcessPoolExecutor (fork context), or a `DaskExecutor`.  Shut it down
         (or use it as a context manager) when done.
 
     Raises:
@@ -213,10 +203,6 @@ def make_executor(
     """
     workers = _check_workers(workers)
     initargs = tuple(initargs)
-    if max_tasks_per_child is not None and not (
-            isinstance(max_tasks_per_child, int) and max_tasks_per_child >= 1):
-        raise ValueError(f"max_tasks_per_child must be an integer >= 1, got "
-                         f"{max_tasks_per_child!r}")
     for name, value in (("connect_timeout_s", connect_timeout_s),
                         ("no_worker_timeout_s", no_worker_timeout_s)):
         if not (isinstance(value, int | float) and 0.0 < value < float("inf")):
@@ -224,7 +210,7 @@ def make_executor(
     if scheduler is None:
         if workers is None:
             return None
-        return _process_pool(workers, initializer, initargs, max_tasks_per_child)
+        return _process_pool(workers, initializer, initargs)
     import distributed
 
     if scheduler == "local":
@@ -391,5 +377,4 @@ def replacement_pool(broken: ProcessPoolExecutor) -> ProcessPoolExecutor:
         mp_context=getattr(broken, "_mp_context", None),
         initializer=getattr(broken, "_initializer", None),
         initargs=getattr(broken, "_initargs", ()),
-        max_tasks_per_child=getattr(broken, "_max_tasks_per_child", None),
     )

@@ -51,9 +51,6 @@ __all__ = [
 LEARNING, RECHECK, HELDOUT, ENVELOPE = 0, 1, 2, 3
 STREAMS = {"learning": LEARNING, "recheck": RECHECK, "heldout": HELDOUT, "envelope": ENVELOPE}
 CHUNK_FORMAT = "drake_hopleg.robust.chunk/1"
-# Sampled robots per local worker before it is replaced: each builds its own diagram and
-# pydrake keeps about 5 MB of each, so a worker would otherwise grow by gigabytes.
-RECYCLE_MODELS = 100
 TASK_TIMEOUT_S = 3600.0  # s; the longest wait for one task (a chunk of models: about a minute)
 
 

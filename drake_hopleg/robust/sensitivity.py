@@ -332,7 +332,6 @@ def run_sensitivity(out_dir: Path, *, quick: bool = False, seed: int = 0,
         nominal outputs, the Morris and Sobol' rows, trials and timings.
     """
     from drake_hopleg.learning.parallel import make_executor
-    from drake_hopleg.robust.samples import RECYCLE_MODELS
 
     start = time.perf_counter()
     settings = settings if settings is not None else (
@@ -341,22 +340,24 @@ def run_sensitivity(out_dir: Path, *, quick: bool = False, seed: int = 0,
     out_dir.mkdir(parents=True, exist_ok=True)
     full_model = load_uncertainty(settings.uncertainty)
     model = full_model if settings.parameters is None else full_model.subset(settings.parameters)
-    executor = make_executor(workers, scheduler, max_tasks_per_child=RECYCLE_MODELS)
     sections: list[dict[str, Any]] = []
-    try:
-        for case in settings.cases:
-            config = load_scenario(case)
-            h0 = passive_safe_height(config, model, settings)
-            for strategy in settings.strategies:
+    for case in settings.cases:
+        config = load_scenario(case)
+        h0 = passive_safe_height(config, model, settings)
+        for strategy in settings.strategies:
+            # An executor per leg and strategy: each sampled robot builds its own diagram and
+            # pydrake keeps about 5 MB of each, so fresh workers bound what a worker holds.
+            executor = make_executor(workers, scheduler)
+            try:
                 reflex = None
                 if strategy == "learned":
                     reflex = _learned_reflex(case, config, settings, seed, out_dir, executor,
                                              fresh)
                 sections.append(_analyse(case, strategy, config, model, reflex, h0, settings,
                                          seed, out_dir, executor, progress, fresh))
-    finally:
-        if executor is not None:
-            executor.shutdown()
+            finally:
+                if executor is not None:
+                    executor.shutdown()
     summary = {"settings": settings.as_dict(), "seed": seed, "workers": workers,
                "scheduler": scheduler, "uncertainty": model.table_rows(), "sections": sections,
                "elapsed_s": time.perf_counter() - start}

@@ -130,7 +130,6 @@ def run_robust(out_dir: str | Path, *, quick: bool = False, seed: int = 0,
     from drake_hopleg.landing.learn import obtain_reflex
     from drake_hopleg.learning.parallel import make_executor
     from drake_hopleg.robust.drops import learn_robust_reflex
-    from drake_hopleg.robust.samples import RECYCLE_MODELS
     from drake_hopleg.robust.uncertainty import load_uncertainty
 
     start = time.perf_counter()
@@ -146,8 +145,7 @@ def run_robust(out_dir: str | Path, *, quick: bool = False, seed: int = 0,
     if scheduler is None and workers is None:
         workers = os.cpu_count() or 1
     executor = make_executor(None if scheduler is None and workers == 1 else workers,
-                             scheduler,  # a task holds up to 8 models (the chunks)
-                             max_tasks_per_child=max(1, RECYCLE_MODELS // 8))
+                             scheduler)
     simulations = 0
     timings = {"nominal_learning": 0.0, "robust_learning": 0.0, "heldout": 0.0,
                "envelope": 0.0}
