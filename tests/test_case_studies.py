@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hopleg_test_support import synthetic_metrics as _metrics
 
 from drake_hopleg.claims.rows import (
     claim_compliant_lower_torque,
@@ -31,7 +32,6 @@ from drake_hopleg.trial.flight import (
     free_fall_time,
     predicted_touchdown_time,
 )
-from drake_hopleg.trial.metrics import DropMetrics
 from drake_hopleg.trial.safety import ANSWER_DRIVE, DRIVE_RULE_TEXT
 
 STUDIES = Path(__file__).resolve().parents[1] / "studies"
@@ -110,16 +110,6 @@ def test_impact_time_rows_match_the_closed_form_and_follow_their_input() -> None
     assert other.claim_id == "impact_time_0.15m"
     assert other.data["simulated"] != pytest.approx(rows["impact_time_0.1m"].data["simulated"])
     assert other.data["simulated"] == pytest.approx(math.sqrt(0.3 / 9.81), abs=2e-3)
-
-
-def _metrics(peak: float) -> DropMetrics:
-    return DropMetrics(impact_time=0.203, peak_grf=1100.0, peak_grf_100ms=1100.0,
-                       peak_link_torque=peak, peak_link_torque_time_after_impact=0.02,
-                       peak_motor_torque_reflected=300.0, peak_current=20.0,
-                       min_knee_angle=1.5, max_knee_angle=1.9, voltage_saturation_fraction=0.0,
-                       foot_slip=0.0, max_penetration=0.001, knee_at_limit=False,
-                       other_contact=False, reward=math.exp(-1e-3 * peak), failed=False,
-                       reason="")
 
 
 def test_claim_verdicts_are_computed_from_the_evidence() -> None:

@@ -9,6 +9,7 @@ import math
 
 import numpy as np
 import pytest
+from hopleg_test_support import synthetic_metrics as _metrics
 
 from drake_hopleg.claims.evidence import (
     BEST,
@@ -41,7 +42,6 @@ from drake_hopleg.claims.stats import (
 )
 from drake_hopleg.landing.reflex import LearnedReflex
 from drake_hopleg.scenario import load_scenario
-from drake_hopleg.trial.metrics import DropMetrics
 from drake_hopleg.trial.simulate import simulate_drop
 
 # --- the rule on known samples ----------------------------------------------------------------
@@ -91,16 +91,6 @@ def test_the_rule_grades_above_below_and_inconclusive() -> None:
 
 
 # --- claims on synthetic evidence -------------------------------------------------------------
-
-
-def _metrics(peak: float, impact: float = 0.203) -> DropMetrics:
-    return DropMetrics(impact_time=impact, peak_grf=1100.0, peak_grf_100ms=1100.0,
-                       peak_link_torque=peak, peak_link_torque_time_after_impact=0.02,
-                       peak_motor_torque_reflected=300.0, peak_current=20.0,
-                       min_knee_angle=1.5, max_knee_angle=1.9, voltage_saturation_fraction=0.0,
-                       foot_slip=0.0, max_penetration=0.001, knee_at_limit=False,
-                       other_contact=False, reward=math.exp(-1e-3 * peak), failed=False,
-                       reason="")
 
 
 def _case(name: str, none: float, best: list[float], detected: list[float], *,

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import html
 import json
-import os
 import shutil
 import subprocess
 import time
@@ -19,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hopleg_test_support import browser_or_skip
 from pydrake.geometry import Meshcat
 
 from drake_hopleg.cli import drop as drop_command
@@ -39,8 +39,6 @@ from drake_hopleg.viz.explorer import (
     slider_values,
 )
 
-CHROMIUM = Path("/usr/bin/chromium")
-IN_CI = os.environ.get("CI", "").lower() in ("1", "true", "yes")
 SHORT = ["drop.horizon=0.3"]  # s: the landing and its settling, not the long rest after it
 
 
@@ -217,17 +215,9 @@ def test_cli_bad_options_exit_2(argv, needle, capsys):
     assert needle in capsys.readouterr().err
 
 
-def _browser_or_skip() -> Path:
-    if CHROMIUM.is_file():
-        return CHROMIUM
-    if IN_CI:
-        pytest.fail(f"CI=true but there is no browser at {CHROMIUM}")
-    pytest.skip(f"no browser at {CHROMIUM}")
-
-
 def _chromium(url: str, profile: Path, *extra: str) -> subprocess.CompletedProcess:
     command = [
-        str(_browser_or_skip()), "--headless=new", "--no-sandbox", "--disable-gpu",
+        str(browser_or_skip()), "--headless=new", "--no-sandbox", "--disable-gpu",
         "--disable-quic", "--no-first-run", "--disable-background-networking",
         "--disable-component-update", "--disable-sync", "--enable-unsafe-swiftshader",
         f"--user-data-dir={profile}", "--host-resolver-rules=MAP * ~NOTFOUND, EXCLUDE localhost",
@@ -246,7 +236,7 @@ def _chromium(url: str, profile: Path, *extra: str) -> subprocess.CompletedProce
 def test_browser_shows_the_sliders_and_the_leg(explorer: Explorer, tmp_path: Path):
     import matplotlib.image
 
-    _browser_or_skip()
+    browser_or_skip()
     assert explorer.drop() is not None
     url = explorer.meshcat.web_url()
     page = _chromium(url, tmp_path / "profile", "--dump-dom").stdout

@@ -16,14 +16,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hopleg_test_support import browser_or_skip
 
 from drake_hopleg.cli.view import main
 from drake_hopleg.landing.reflex import Reflex
 from drake_hopleg.scenario import ConfigError, load_scenario
 from drake_hopleg.viz.playback import OVERLAY_PATH, record_drop_html
-
-CHROMIUM = Path("/usr/bin/chromium")
-IN_CI = os.environ.get("CI", "").lower() in ("1", "true", "yes")
 
 
 def _short_config():
@@ -65,17 +63,9 @@ def test_html_is_self_contained_and_animated(playback_html: Path):
     assert any("/contact_forces/" in p for p in tracks), "the contact force is not animated"
 
 
-def _browser_or_skip() -> Path:
-    if CHROMIUM.is_file():
-        return CHROMIUM
-    if IN_CI:
-        pytest.fail(f"CI=true but there is no browser at {CHROMIUM}")
-    pytest.skip(f"no browser at {CHROMIUM}")
-
-
 def _screenshot(page: Path, png: Path, profile: Path) -> None:
     command = [
-        str(_browser_or_skip()), "--headless=new", "--no-sandbox", "--disable-gpu",
+        str(browser_or_skip()), "--headless=new", "--no-sandbox", "--disable-gpu",
         "--disable-quic", "--no-first-run", "--disable-background-networking",
         "--disable-component-update", "--disable-sync", "--enable-unsafe-swiftshader",
         f"--user-data-dir={profile}", "--host-resolver-rules=MAP * ~NOTFOUND",
