@@ -382,7 +382,7 @@ def test_controller_current_limit(omega):
         assert abs((voltages[-1] - KW * omega) / R) <= 17.9 + 1e-9
 
 
-@pytest.mark.parametrize("delay_samples", [1, 3])
+@pytest.mark.parametrize("delay_samples", [1, 2, 3])  # up to and including max_delay
 def test_controller_sensor_delay_uses_inputs_of_n_samples_earlier(delay_samples):
     delayed_config = ControllerConfig(max_delay=3e-3, sensor_delay=delay_samples * 1e-3)
     per, n_samples = 4, 30
@@ -397,7 +397,7 @@ def test_controller_sensor_delay_uses_inputs_of_n_samples_earlier(delay_samples)
     np.testing.assert_allclose(voltages, np.repeat(expected, per), rtol=1e-12, atol=1e-12)
 
 
-@pytest.mark.parametrize("delay_samples", [1, 2])
+@pytest.mark.parametrize("delay_samples", [1, 2, 3])  # up to and including max_delay
 def test_controller_actuation_delay_shifts_the_voltage(delay_samples):
     config = ControllerConfig(max_delay=3e-3, actuation_delay=delay_samples * 1e-3)
     per, n_samples = 4, 30

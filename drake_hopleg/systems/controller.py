@@ -108,9 +108,11 @@ class ImpedanceController(LeafSystem):
         self._buffer_size = delay_samples(controller.max_delay, self._period)
         self._buffer_index = None
         if self._buffer_size > 0:
-            # Past measurements (newest first) and past voltages (newest first); NaN = none yet.
+            # The last n measurements (newest first), then the voltages of this sample and the
+            # n before it (newest first, n + 1 of them: a delay of n samples reads the last one);
+            # NaN = none yet.
             self._buffer_index = self.DeclareDiscreteState(
-                np.full(self._buffer_size * (_MEASUREMENT_SIZE + 1), np.nan))
+                np.full(self._buffer_size * _MEASUREMENT_SIZE + self._buffer_size + 1, np.nan))
         self._knee_state = self.DeclareVectorInputPort("knee_state", 2)
         self._measured_torque = self.DeclareVectorInputPort("measured_torque", 1)
         self._reference_offset = self.DeclareVectorInputPort("knee_reference_offset", 1)
@@ -185,8 +187,7 @@ class ImpedanceController(LeafSystem):
             buffer[:m] = self._measurement(context)
             buffer[n * m + 1:] = old[n * m:-1]
             buffer[n * m] = v
-            if n_a > 0:  # the voltage computed n_a samples ago (0 V before there was one)
-                k = int(n_a)
-                applied = buffer[n * m + k] if k < n else math.nan
+            if n_a > 0:  # the voltage computed n_a <= n samples ago (0 V before there was one)
+                applied = buffer[n * m + int(n_a)]
                 applied = 0.0 if math.isnan(applied) else applied
         discrete.get_mutable_value(self._voltage_index)[0] = applied
