@@ -7,10 +7,11 @@ import math
 import numpy as np
 from pydrake.common.containers import namedview
 from pydrake.symbolic import Variable, exp
-from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, Multiplexer, SymbolicVectorSystem
 
 from drake_hopleg.scenario import MotorConfig
+from drake_hopleg.systems.symbolic_block import SymbolicBlock
 
 MotorParams = namedview(
     "MotorParams", ["torque_constant", "back_emf_constant", "resistance", "inductance"])
@@ -22,27 +23,38 @@ def motor_params_vector(motor: MotorConfig) -> np.ndarray:
                      motor.inductance])
 
 
-class DcMotor(LeafSystem):
+def current_step(current, voltage, motor_speed, back_emf_constant, resistance, inductance,
+                 time_step: float, *, exp=math.exp):
+    """i[n+1] [A]: the exact solution of eq. 3 over a step of `time_step` [s] from `current`
+    [A] with the voltage [V] and the rotor speed [rad/s] held (see `DcMotor`).  Works on floats
+    and symbolic expressions (exp=pydrake.symbolic.exp)."""
+    a = exp(-resistance * time_step / inductance)
+    return a * current + (1.0 - a) / resistance * (voltage - back_emf_constant * motor_speed)
+
+
+class DcMotor(SymbolicBlock):
     """Armature current of a voltage-driven DC motor, discretized exactly.
 
     L di/dt + R i = v - K_w * omega_m          (eq. 3)
     tau_motor = K_t * i
 
     The state (current) is advanced every `time_step` with the exact zero-order-hold solution
-    of eq. 3 for the voltage and the rotor speed held over the step,
+    of eq. 3 for the voltage and the rotor speed held over the step (`current_step`),
 
         i[n+1] = a i[n] + (1 - a) (v - K_w omega_m) / R,     a = exp(-R h / L),
 
     so the 0.74 ms electrical time constant is resolved exactly at any step (explicit schemes
-    are unstable at 1 ms): one Python update per step and no Python output.  The torque handed
-    to the rotor for the coming step is K_t times the *mean* current over it (exact for the same
-    held inputs; `mean_current`),
+    are unstable at 1 ms).  The torque handed to the rotor for the coming step is K_t times the
+    *mean* current over it (exact for the same held inputs; `mean_current`),
 
         i_mean = i_ss + (i[n] - i_ss) (1 - a) L / (R h),     i_ss = (v - K_w omega_m) / R,
 
     i.e. the exact motor impulse of the step: the current settles within one 1 ms step, so
     handing over i[n] instead would lag the torque by about half a step.  It is algebra of the
-    current, the two inputs and the parameters: `MotorTorque` computes it in C++.
+    current, the two inputs and the parameters: `MotorTorque` computes it.
+
+    A `SymbolicBlock`: the step is a `SymbolicVectorSystem` (a periodic discrete update of
+    period h, evaluated in C++) with the parameters below as its numeric parameter.
 
     .. pydrake_system::
 
@@ -58,8 +70,8 @@ class DcMotor(LeafSystem):
         motor_speed: rotor speed omega_m = dtheta_m/dt on the motor side [rad/s].
         current: armature current i [A] (the state).
 
-    Numeric parameters (`MotorParams`): torque_constant K_t [N m/A], back_emf_constant K_w
-    [V s/rad], resistance R [ohm], inductance L [H].
+    Numeric parameters (`MotorParams`, `motor_params_vector`): torque_constant K_t [N m/A],
+    back_emf_constant K_w [V s/rad], resistance R [ohm], inductance L [H].
 
     Args:
         motor: the default parameters.
@@ -69,39 +81,20 @@ class DcMotor(LeafSystem):
     def __init__(self, motor: MotorConfig, *, time_step: float):
         super().__init__()
         self._time_step = time_step
-        self._cache: dict[tuple, tuple] = {}  # coefficients per parameter values (pure function)
-        self._params_index = self.DeclareNumericParameter(
-            BasicVector(motor_params_vector(motor)))
-        self._current_state = self.DeclareDiscreteState(1)
-        self._voltage = self.DeclareVectorInputPort("voltage", 1)
-        self._motor_speed = self.DeclareVectorInputPort("motor_speed", 1)
-        self.DeclarePeriodicDiscreteUpdateEvent(time_step, 0.0, self._update)
-        self.DeclareStateOutputPort("current", self._current_state)
+        current = Variable("current")
+        u = [Variable(name) for name in ("voltage", "motor_speed")]
+        p = [Variable(name) for name in MotorParams._fields]
+        _, Kw, R, L = p
+        law = SymbolicVectorSystem(
+            state=[current], input=u, parameter=p,
+            dynamics=[current_step(current, *u, Kw, R, L, time_step, exp=exp)],
+            output=[current], time_period=time_step)
+        self._build(law, [("voltage", 1), ("motor_speed", 1)], [("current", 1)],
+                    default_parameters=motor_params_vector(motor))
 
     @property
     def time_step(self) -> float:
         return self._time_step
-
-    def params_index(self) -> int:
-        """The index of the `MotorParams` numeric parameter."""
-        return self._params_index
-
-    def _coefficients(self, context) -> tuple[float, float, float]:
-        """(K_w, a, (1 - a) / R) with a = exp(-R h / L), computed once per parameter values."""
-        key = tuple(context.get_numeric_parameter(self._params_index).value().tolist())
-        cached = self._cache.get(key)
-        if cached is None:
-            _, Kw, R, L = key
-            a = math.exp(-R * self._time_step / L)
-            cached = (Kw, a, (1.0 - a) / R)
-            self._cache[key] = cached
-        return cached
-
-    def _update(self, context, discrete_state):
-        Kw, a, b = self._coefficients(context)
-        current = discrete_state.get_mutable_value(self._current_state)  # holds i[n] on entry
-        drive = self._voltage.Eval(context).item() - Kw * self._motor_speed.Eval(context).item()
-        current[0] = a * current[0] + b * drive
 
 
 def mean_current(current, voltage, motor_speed, back_emf_constant, resistance, inductance,

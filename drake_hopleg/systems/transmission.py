@@ -7,7 +7,7 @@ import functools
 import numpy as np
 from pydrake.common.containers import namedview
 from pydrake.symbolic import Variable
-from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import (
     ConstantVectorSource,
     Demultiplexer,
@@ -17,6 +17,7 @@ from pydrake.systems.primitives import (
 
 from drake_hopleg.scenario import TransmissionConfig
 from drake_hopleg.systems.discretize import zoh_discretize
+from drake_hopleg.systems.symbolic_block import SymbolicBlock
 
 TransmissionParams = namedview(
     "TransmissionParams",
@@ -46,15 +47,19 @@ def rotor_step_matrices(gear_ratio: float, rotor_inertia: float, rotor_damping: 
     return zoh_discretize(A, Bu, time_step)
 
 
-@functools.lru_cache(maxsize=64)
-def _rotor_step_coefficients(*args):
-    """`rotor_step_matrices` as nested tuples of floats (cheap to unpack in the update)."""
-    Ad, Bd = rotor_step_matrices(*args)
-    return (tuple(float(x) for x in Ad.ravel()),
-            (tuple(float(x) for x in Bd[0]), tuple(float(x) for x in Bd[1])))
+# The law's parameters: the entries of (Ad, Bd) of `rotor_step_matrices`, row by row.
+RotorStepParams = namedview(
+    "RotorStepParams", ["a00", "a01", "a10", "a11", "b00", "b01", "b02", "b10", "b11", "b12"])
 
 
-class SeriesElasticTransmission(LeafSystem):
+def rotor_step_parameters(transmission: TransmissionConfig, time_step: float) -> np.ndarray:
+    """The numeric-parameter vector of `SeriesElasticTransmission` (`RotorStepParams`): the
+    exact step of `transmission` over `time_step` [s]."""
+    Ad, Bd = rotor_step_matrices(*transmission_params_vector(transmission).tolist(), time_step)
+    return np.concatenate([Ad.ravel(), Bd.ravel()])
+
+
+class SeriesElasticTransmission(SymbolicBlock):
     """Motor rotor behind a gear and a series spring-damper that drives the knee.
 
     J_m ddtheta_m + B_m dtheta_m + tau / N = K_t i                       (eq. 2)
@@ -65,11 +70,16 @@ class SeriesElasticTransmission(LeafSystem):
     the paper's "link torque".  The torque sensor measures only the torsion-bar deflection,
     tau_s = K_h (theta_m / N - q_knee) (the paper's eq. 4), which the torque loop feeds back.
 
-    The rotor state is advanced every `time_step` with the exact zero-order-hold solution of the
-    linear rotor-on-spring model for the motor torque and the knee state held over the step: one
-    Python update per step and no Python output.  The two torques are algebra of the rotor
-    state, the knee state and the parameters: `TransmissionTorques` computes them in C++ (the
-    drop diagram feeds it `motor_state`), and `link_torque` / `deflection_torque` after a run.
+    The rotor state x = [theta_m, omega_m] is advanced every `time_step` with the exact
+    zero-order-hold solution of the linear rotor-on-spring model for the motor torque and the
+    knee state u = [K_t i, q, qdot] held over the step, x[n+1] = Ad x[n] + Bd u[n]
+    (`rotor_step_matrices`: the matrix exponential of the continuous model, whose entries are
+    the law's parameters, `set_parameters`).  The two torques are algebra of the rotor state,
+    the knee state and the parameters: `TransmissionTorques` computes them (the drop diagram
+    feeds it `motor_state`), and `link_torque` / `deflection_torque` after a run.
+
+    A `SymbolicBlock`: the step is a `SymbolicVectorSystem` (a periodic discrete update of
+    period h, evaluated in C++).
 
     .. pydrake_system::
 
@@ -85,8 +95,9 @@ class SeriesElasticTransmission(LeafSystem):
         knee_state: [q_knee, dq_knee] [rad, rad/s] (flexion positive).
         motor_state: [theta_m, omega_m] on the motor side [rad, rad/s] (the state).
 
-    Numeric parameters (`TransmissionParams`): gear_ratio N [-], rotor_inertia J_m [kg m^2],
-    rotor_damping B_m [N m s/rad], stiffness K_h [N m/rad], damping D_h [N m s/rad].
+    Numeric parameters (`RotorStepParams`, `rotor_step_parameters`): the entries of Ad and Bd
+    for gear_ratio N [-], rotor_inertia J_m [kg m^2], rotor_damping B_m [N m s/rad], stiffness
+    K_h [N m/rad], damping D_h [N m s/rad] (`TransmissionParams`).
 
     Args:
         transmission: the default parameters.
@@ -96,27 +107,27 @@ class SeriesElasticTransmission(LeafSystem):
     def __init__(self, transmission: TransmissionConfig, *, time_step: float):
         super().__init__()
         self._time_step = time_step
-        self._params_index = self.DeclareNumericParameter(
-            BasicVector(transmission_params_vector(transmission)))
-        self._rotor_state = self.DeclareDiscreteState(2)
-        self._motor_torque = self.DeclareVectorInputPort("motor_torque", 1)
-        self._knee_state = self.DeclareVectorInputPort("knee_state", 2)
-        self.DeclarePeriodicDiscreteUpdateEvent(time_step, 0.0, self._update)
-        self.DeclareStateOutputPort("motor_state", self._rotor_state)
+        x = [Variable(name) for name in ("theta_m", "omega_m")]
+        u = [Variable(name) for name in ("motor_torque", "q_knee", "qdot_knee")]
+        p = RotorStepParams(np.array([Variable(name) for name in RotorStepParams._fields]))
+        a = [[p.a00, p.a01], [p.a10, p.a11]]
+        b = [[p.b00, p.b01, p.b02], [p.b10, p.b11, p.b12]]
+        dynamics = [a[row][0] * x[0] + a[row][1] * x[1]
+                    + b[row][0] * u[0] + b[row][1] * u[1] + b[row][2] * u[2] for row in (0, 1)]
+        law = SymbolicVectorSystem(state=x, input=u, parameter=list(p[:]), dynamics=dynamics,
+                                   output=x, time_period=time_step)
+        self._build(law, [("motor_torque", 1), ("knee_state", 2)], [("motor_state", 2)],
+                    default_parameters=rotor_step_parameters(transmission, time_step))
 
-    def params_index(self) -> int:
-        """The index of the `TransmissionParams` numeric parameter."""
-        return self._params_index
+    @property
+    def time_step(self) -> float:
+        return self._time_step
 
-    def _update(self, context, discrete_state):
-        key = tuple(context.get_numeric_parameter(self._params_index).value().tolist())
-        (a00, a01, a10, a11), (b0, b1) = _rotor_step_coefficients(*key, self._time_step)
-        rotor = discrete_state.get_mutable_value(self._rotor_state)  # holds x[n] on entry
-        theta_m, omega_m = rotor.tolist()
-        q, qdot = self._knee_state.Eval(context).tolist()
-        u = self._motor_torque.Eval(context).item()
-        rotor[:] = (a00 * theta_m + a01 * omega_m + b0[0] * u + b0[1] * q + b0[2] * qdot,
-                    a10 * theta_m + a11 * omega_m + b1[0] * u + b1[1] * q + b1[2] * qdot)
+    def set_parameters(self, root_context, transmission: TransmissionConfig) -> None:
+        """Sets the step of `transmission` in the root Context of the diagram holding this (or
+        in this system's own Context)."""
+        self.set_parameter_vector(root_context,
+                                  rotor_step_parameters(transmission, self._time_step))
 
 
 TransmissionTorqueParams = namedview("TransmissionTorqueParams",

@@ -47,7 +47,6 @@ from drake_hopleg.scenario import FIDELITIES, ReflexConfig, Scenario, validate
 from drake_hopleg.systems.controller import ControllerState, controller_params_vector
 from drake_hopleg.systems.motor import motor_params_vector
 from drake_hopleg.systems.reflex import reflex_params_vector, reflex_pulse
-from drake_hopleg.systems.transmission import transmission_params_vector
 from drake_hopleg.trial.flight import flight_start_time, predicted_touchdown_time, slider_fall
 from drake_hopleg.trial.metrics import DropResult, DropTimeSeries, compute_metrics
 from drake_hopleg.trial.stages import FINE_LEAD, Checkpoint, LandingWatch, Stage, TrialPass
@@ -135,13 +134,13 @@ class _StageDiagram:
 
 def _set_parameters(h, context, config: Scenario) -> None:
     """Sets the numeric parameters of the blocks with handles `h` in the root `context`."""
-    for system, vector in ((h.motor, motor_params_vector(config.motor)),
-                           (h.transmission, transmission_params_vector(config.transmission)),
-                           (h.controller, controller_params_vector(config.controller,
+    for system, vector in ((h.controller, controller_params_vector(config.controller,
                                                                    config.motor)),
                            (h.reflex, reflex_params_vector(config.reflex))):
         system.GetMyMutableContextFromRoot(context).get_mutable_numeric_parameter(
             system.params_index()).SetFromVector(vector)
+    h.motor.set_parameter_vector(context, motor_params_vector(config.motor))
+    h.transmission.set_parameters(context, config.transmission)
     h.motor_torque.set_parameters(context, config.motor)
     h.transmission_torques.set_parameters(context, config.transmission)
 
