@@ -12,13 +12,12 @@
     everything that a drop reports --> "drop_recorder" (a sub-diagram with one named input per
     channel, multiplexed into one VectorLogSink "drop_logger") at the log period.
 
-Python runs once per plant step in each of DcMotor and SeriesElasticTransmission (their
-periodic updates) and once per control sample in ImpedanceController (its update) and in
-ReflexGenerator (the offset the controller reads; the logger's read at the same instant is a
-cache hit).  Every other output is a state port or C++ algebra (`MotorTorque`,
-`TransmissionTorques`, `GroundReactionSensor`, the selectors): the controller's sample is an
-unrestricted update and `voltage` a state port, so the motor's step from a sample already sees
-the new voltage.
+No Python runs while the diagram steps: the four blocks are `SymbolicBlock`s (each block's
+equations as one `SymbolicVectorSystem`, evaluated in C++, in a named Diagram with the block's
+ports), and every other system is Drake's (`MotorTorque`, `TransmissionTorques`,
+`GroundReactionSensor`, the selectors, the recorder).  Every update of an instant sees the
+state before that instant's updates; the controller's `voltage` is the new sample's voltage at a
+sample instant (direct feedthrough), so the motor's step from a sample already sees it.
 """
 
 from __future__ import annotations

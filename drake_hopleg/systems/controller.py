@@ -6,9 +6,19 @@ import math
 
 import numpy as np
 from pydrake.common.containers import namedview
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.symbolic import (
+    Variable,
+    floor,
+    if_then_else,
+    logical_and,
+    logical_or,
+    max,
+    min,
+)
+from pydrake.systems.primitives import SymbolicVectorSystem
 
 from drake_hopleg.scenario import ControllerConfig, MotorConfig
+from drake_hopleg.systems.symbolic_block import SymbolicBlock
 
 ControllerParams = namedview(
     "ControllerParams",
@@ -17,7 +27,8 @@ ControllerParams = namedview(
      "actuation_delay_samples"])
 
 
-# Discrete state of the controller: what it holds between samples.
+# What the controller holds between samples (its `controller_state`; sample_time = -1 before the
+# first sample).
 ControllerState = namedview(
     "ControllerState", ["torque_integral", "voltage", "sample_time", "torque_reference",
                         "saturated"])
@@ -42,12 +53,20 @@ def delay_samples(delay: float, period: float) -> int:
     return int(round(delay / period))
 
 
-# One buffered sample: q, dq, tau_s, reflex offset (kept for the record; the controller uses
-# the live reference), omega_m.
-_MEASUREMENT_SIZE = 5
+# One buffered measurement (of the sensor delay): q, dq, tau_s, omega_m.
+_MEASUREMENT = ("q", "dq", "tau_s", "omega_m")
 
 
-class ImpedanceController(LeafSystem):
+def _select(values, index):
+    """values[index] for a symbolic whole-number `index` in [0, len(values)) (the last one for
+    any other)."""
+    chosen = values[-1]
+    for j in range(len(values) - 2, -1, -1):
+        chosen = if_then_else(index == j, values[j], chosen)
+    return chosen
+
+
+class ImpedanceController(SymbolicBlock):
     """Sampled impedance control of the knee, voltage out (Fig. 2).
 
     At every sample t_k = k T (T = 1 ms):
@@ -59,10 +78,17 @@ class ImpedanceController(LeafSystem):
     and v is held on [t_k, t_k + T) (zero-order hold).  There is no other delay: v_k uses the
     measurements at t_k.  sat() clamps to +/- voltage_limit and, when a current limit is set, to
     [K_w omega_m - R i_max, K_w omega_m + R i_max] (the steady-state current stays within i_max).
+    With a sensor delay of n_s samples the law reads the measurements (q, dq, tau_s, omega_m)
+    of t_{k - n_s} (the oldest there is before n_s samples were taken; the reflex offset is the
+    controller's own signal and is never delayed); with an actuation delay of n_a samples the
+    applied voltage is v_{k - n_a} (0 V before there was one).
 
-    The sample is one periodic *unrestricted* update: Drake applies unrestricted updates before
-    the discrete updates of the same instant, so the motor's step from t_k already sees v_k
-    through the `voltage` state port.  No output of this system calls back into Python.
+    A `SymbolicBlock`: the sample is the periodic discrete update of a `SymbolicVectorSystem`.
+    The `voltage` output is the voltage applied since the last sample, except *at* a sample
+    instant before its update, where it is the voltage of that sample computed from the inputs
+    (direct feedthrough): the motor's step from t_k, an update of the same instant that sees the
+    state before it, then drives the motor with v_k, not v_{k-1}.  `controller_state` is the
+    state held since the last sample.
 
     .. pydrake_system::
 
@@ -81,113 +107,83 @@ class ImpedanceController(LeafSystem):
         measured_torque: the torsion-bar torque tau_s [N m].
         knee_reference_offset: the reflex, added to knee_reference [rad] (> 0 = retraction).
         motor_speed: omega_m [rad/s], used only by the current limit.
-        voltage: the motor voltage held since the last sample (that of actuation_delay samples
-            earlier with a delay) [V] (the state).
+        voltage: the motor voltage applied on [t_k, t_k + T) (that of actuation_delay samples
+            earlier with a delay) [V].
         controller_state: [torque_integral (N m s), voltage (V), sample_time (s),
             torque_reference (N m), saturated (0/1)] as held since the last sample (the state).
 
-    Numeric parameters (`ControllerParams`): K_p [N m/rad], K_d [N m s/rad], k_p [V/(N m)],
-    k_i [V/(N m s)], knee_reference [rad], voltage_limit [V], current_limit [A] (inf = off),
-    back_emf_constant [V s/rad] and resistance [ohm] of the motor (for the current limit),
-    sensor_delay_samples and actuation_delay_samples [periods].
+    Numeric parameters (`ControllerParams`, `controller_params_vector`): K_p [N m/rad], K_d
+    [N m s/rad], k_p [V/(N m)], k_i [V/(N m s)], knee_reference [rad], voltage_limit [V],
+    current_limit [A] (inf = off), back_emf_constant [V s/rad] and resistance [ohm] of the motor
+    (for the current limit), sensor_delay_samples and actuation_delay_samples [periods].
 
     Args:
-        controller: default gains and limits; its `period` is structural.
+        controller: default gains and limits; its `period` and `max_delay` are structural.
         motor: the motor constants used by the current limit.
     """
 
     def __init__(self, controller: ControllerConfig, motor: MotorConfig):
         super().__init__()
-        self._period = controller.period
-        self._params_index = self.DeclareNumericParameter(
-            BasicVector(controller_params_vector(controller, motor)))
-        initial = np.zeros(len(ControllerState._fields))
-        initial[ControllerState._fields.index("sample_time")] = _NEVER
-        self._state_index = self.DeclareDiscreteState(initial)
-        self._voltage_index = self.DeclareDiscreteState(1)
-        self._buffer_size = delay_samples(controller.max_delay, self._period)
-        self._buffer_index = None
-        if self._buffer_size > 0:
-            # The last n measurements (newest first), then the voltages of this sample and the
-            # n before it (newest first, n + 1 of them: a delay of n samples reads the last one);
-            # NaN = none yet.
-            self._buffer_index = self.DeclareDiscreteState(
-                np.full(self._buffer_size * _MEASUREMENT_SIZE + self._buffer_size + 1, np.nan))
-        self._knee_state = self.DeclareVectorInputPort("knee_state", 2)
-        self._measured_torque = self.DeclareVectorInputPort("measured_torque", 1)
-        self._reference_offset = self.DeclareVectorInputPort("knee_reference_offset", 1)
-        self._motor_speed = self.DeclareVectorInputPort("motor_speed", 1)
-        self.DeclarePeriodicUnrestrictedUpdateEvent(self._period, 0.0, self._sample)
-        self.DeclareStateOutputPort("voltage", self._voltage_index)
-        self.DeclareStateOutputPort("controller_state", self._state_index)
+        T = self._period = controller.period
+        B = delay_samples(controller.max_delay, T)  # the longest delay [samples]
+        t = Variable("t")
+        live = [Variable(name) for name in _MEASUREMENT]  # q, dq, tau_s, omega_m
+        offset = Variable("knee_reference_offset")
+        p = ControllerParams(np.array([Variable(name) for name in ControllerParams._fields]))
+        held = ControllerState(np.array([Variable(name) for name in ControllerState._fields]))
+        applied = Variable("applied_voltage")
+        sampled = Variable("sampled")  # 0 before the first sample, then 1
+        state = [*held[:], applied, sampled]
+        measured = live
+        if B > 0:
+            # The measurements of the last B samples (newest first), how many of them were
+            # taken, and the voltages of the last B + 1 samples (newest first; 0 V = none yet).
+            buffer = [[Variable(f"{name}_{j + 1}") for name in _MEASUREMENT] for j in range(B)]
+            count = Variable("samples_taken")
+            voltages = [Variable(f"voltage_{j}") for j in range(B + 1)]
+            state += [count, *(x for row in buffer for x in row), *voltages]
+            oldest = min(min(p.sensor_delay_samples, B), count) - 1
+            undelayed = logical_or(p.sensor_delay_samples == 0, count == 0)
+            measured = [if_then_else(undelayed, live[f], _select([row[f] for row in buffer],
+                                                                 oldest))
+                        for f in range(len(_MEASUREMENT))]
+        q, dq, tau_s, omega_m = measured
+        tau_ref = p.position_stiffness * (p.knee_reference + offset - q) - p.position_damping * dq
+        error = tau_ref - tau_s
+        v_unsat = p.torque_kp * error + p.torque_ki * held.torque_integral
+        # sat(): with current_limit = inf the current bounds are +/- inf.
+        back_emf = p.back_emf_constant * omega_m
+        hi = min(p.voltage_limit, back_emf + p.resistance * p.current_limit)
+        lo = min(max(-p.voltage_limit, back_emf - p.resistance * p.current_limit), hi)
+        v = min(max(v_unsat, lo), hi)
+        saturated = v != v_unsat
+        frozen = logical_and(saturated, (v_unsat - v) * error > 0.0)
+        integral = if_then_else(frozen, held.torque_integral, held.torque_integral + error * T)
+        sample = [integral, v, t, tau_ref, if_then_else(saturated, 1.0, 0.0)]
+        if B > 0:
+            new_voltages = [v, *voltages[:-1]]
+            new_applied = _select(new_voltages, p.actuation_delay_samples)
+            dynamics = [*sample, new_applied, 1.0, min(count + 1.0, float(B)), *live,
+                        *(x for row in buffer[:-1] for x in row), *new_voltages]
+        else:
+            new_applied = v
+            dynamics = [*sample, new_applied, 1.0]
+        # At a sample instant, before its update: the voltage of this sample (see above).
+        at_sample = logical_and(logical_or(sampled == 0.0, t - held.sample_time > 0.5 * T),
+                                abs(t / T - floor(t / T + 0.5)) < 1e-6)
+        reported = list(held[:])
+        reported[ControllerState._fields.index("sample_time")] = if_then_else(
+            sampled == 0.0, _NEVER, held.sample_time)
+        output = [if_then_else(at_sample, new_applied, applied), *reported]
+        law = SymbolicVectorSystem(time=t, state=state, input=[live[0], live[1], live[2], offset,
+                                                               live[3]],
+                                   parameter=list(p[:]), dynamics=dynamics, output=output,
+                                   time_period=T)
+        self._build(law, [("knee_state", 2), ("measured_torque", 1),
+                          ("knee_reference_offset", 1), ("motor_speed", 1)],
+                    [("voltage", 1), ("controller_state", len(ControllerState._fields))],
+                    default_parameters=controller_params_vector(controller, motor))
 
     @property
     def period(self) -> float:
         return self._period
-
-    def params_index(self) -> int:
-        """The index of the `ControllerParams` numeric parameter."""
-        return self._params_index
-
-    def _measurement(self, context) -> tuple[float, float, float, float, float]:
-        """(q, dq, tau_s, reflex offset, omega_m) at this instant."""
-        q, qdot = self._knee_state.Eval(context)
-        return (q, qdot, self._measured_torque.Eval(context)[0],
-                self._reference_offset.Eval(context)[0], self._motor_speed.Eval(context)[0])
-
-    def _delayed_measurement(self, context, n_s: int):
-        buffer = context.get_discrete_state(self._buffer_index).value()
-        k = min(n_s, self._buffer_size) - 1
-        old = buffer[k * _MEASUREMENT_SIZE:(k + 1) * _MEASUREMENT_SIZE]
-        if np.isnan(old[0]):  # not that many samples yet: the oldest one there is
-            valid = np.flatnonzero(~np.isnan(buffer[:self._buffer_size * _MEASUREMENT_SIZE:
-                                                    _MEASUREMENT_SIZE]))
-            if valid.size == 0:
-                return self._measurement(context)
-            j = valid[-1]
-            old = buffer[j * _MEASUREMENT_SIZE:(j + 1) * _MEASUREMENT_SIZE]
-        return tuple(old)
-
-    def _sample(self, context, state):
-        """The sample at t_k: the PD + PI law, the integral, the held and the applied voltage."""
-        (Kp, Kd, kp, ki, knee_reference, voltage_limit, current_limit, back_emf_constant,
-         resistance, n_s, n_a) = context.get_numeric_parameter(self._params_index).value().tolist()
-        discrete = state.get_mutable_discrete_state()
-        held = discrete.get_mutable_value(self._state_index)  # the state before the sample
-        integral = held[0]
-        if n_s > 0 and self._buffer_index is not None:
-            q, qdot, tau_s, _, omega_m = self._delayed_measurement(context, int(n_s))
-        else:  # the common case, without the buffer (and omega_m only when it is needed)
-            q, qdot = self._knee_state.Eval(context).tolist()
-            tau_s = self._measured_torque.Eval(context).item()
-            omega_m = None
-        # The reference (reflex) is computed in the controller itself: never delayed by sensing.
-        theta_ref = knee_reference + self._reference_offset.Eval(context).item()
-        tau_ref = Kp * (theta_ref - q) - Kd * qdot
-        error = tau_ref - tau_s
-        v_unsat = kp * error + ki * integral
-        hi, lo = voltage_limit, -voltage_limit
-        if current_limit != math.inf:
-            if omega_m is None:
-                omega_m = self._motor_speed.Eval(context).item()
-            back_emf = back_emf_constant * omega_m
-            hi = min(hi, back_emf + resistance * current_limit)
-            lo = min(max(lo, back_emf - resistance * current_limit), hi)
-        v = min(max(v_unsat, lo), hi)
-        saturated = v != v_unsat
-        if not (saturated and (v_unsat - v) * error > 0.0):  # conditional integration
-            integral += error * self._period
-        held[:] = (integral, v, context.get_time(), tau_ref, 1.0 if saturated else 0.0)
-        applied = v
-        if self._buffer_index is not None:
-            n, m = self._buffer_size, _MEASUREMENT_SIZE
-            buffer = discrete.get_mutable_value(self._buffer_index)
-            old = buffer.copy()
-            buffer[m:n * m] = old[:(n - 1) * m]
-            buffer[:m] = self._measurement(context)
-            buffer[n * m + 1:] = old[n * m:-1]
-            buffer[n * m] = v
-            if n_a > 0:  # the voltage computed n_a <= n samples ago (0 V before there was one)
-                applied = buffer[n * m + int(n_a)]
-                applied = 0.0 if math.isnan(applied) else applied
-        discrete.get_mutable_value(self._voltage_index)[0] = applied

@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from pydrake.common.containers import namedview
-from pydrake.systems.framework import BasicVector, LeafSystem, NumericParameterIndex
+from pydrake.symbolic import Variable, exp, if_then_else, logical_and, logical_or
+from pydrake.systems.primitives import SymbolicVectorSystem
 
 from drake_hopleg.scenario import ReflexConfig
+from drake_hopleg.systems.symbolic_block import SymbolicBlock
 
 ReflexParams = namedview(
     "ReflexParams",
@@ -27,22 +27,31 @@ def reflex_params_vector(reflex: ReflexConfig) -> np.ndarray:
                      reflex.contact_force_threshold, reflex.torque_threshold])
 
 
-def filtered_pulse(t, t1: float, t2: float, theta_r: float, time_constant: float):
-    """A pulse theta_r on [t1, t2) through T dy/dt + y = pulse, y(0) = 0 (closed form) [rad].
+def filtered_pulse_law(since, t1, t2, theta_r, time_constant, *, exp, where):
+    """The reflex offset y [rad] `since` [s] after the reflex's origin t0 (eq. of Fig. 6): a
+    pulse theta_r on [t1, t2) through T dy/dt + y = pulse, y(0) = 0, in closed form,
 
-        y = 0                                            t < t1
-        y = theta_r (1 - exp(-(t - t1)/T))               t1 <= t < t2
-        y = y(t2) exp(-(t - t2)/T)                       t >= t2
-    With T = 0 the pulse itself.  Works on scalars and numpy arrays of t [s].
+        y = 0                                            since < t1
+        y = theta_r (1 - exp(-(since - t1)/T))           t1 <= since < t2
+        y = y(t2) exp(-(since - t2)/T)                   since >= t2
+    and the pulse itself with T <= 0.  `where(condition, a, b)` is the elementwise choice:
+    `numpy.where` (with `exp=numpy.exp`) or `pydrake.symbolic.if_then_else` (with
+    `exp=pydrake.symbolic.exp`, the `ReflexGenerator`'s law).  t2 >= t1.
     """
+    rise = theta_r * (1.0 - exp(-(since - t1) / time_constant))
+    fall = theta_r * (1.0 - exp(-(t2 - t1) / time_constant)) * exp(-(since - t2) / time_constant)
+    return where(since < t1, 0.0,
+                 where(time_constant <= 0.0, where(since < t2, theta_r, 0.0),
+                       where(since < t2, rise, fall)))
+
+
+def filtered_pulse(t, t1: float, t2: float, theta_r: float, time_constant: float):
+    """`filtered_pulse_law` at times t [s] since the origin (scalars or numpy arrays) [rad]."""
     t = np.asarray(t, dtype=float)
-    if time_constant <= 0.0:
-        y = np.where((t >= t1) & (t < t2), theta_r, 0.0)
-    else:
-        rise = theta_r * (1.0 - np.exp(-np.clip(t - t1, 0.0, None) / time_constant))
-        at_t2 = theta_r * (1.0 - math.exp(-max(t2 - t1, 0.0) / time_constant))
-        fall = at_t2 * np.exp(-np.clip(t - t2, 0.0, None) / time_constant)
-        y = np.where(t < t1, 0.0, np.where(t < t2, rise, fall))
+    t1, t2, theta_r, time_constant = (np.float64(x) for x in (t1, t2, theta_r, time_constant))
+    with np.errstate(over="ignore", divide="ignore", invalid="ignore"):  # the unused branches
+        y = np.asarray(filtered_pulse_law(t, t1, t2, theta_r, time_constant, exp=np.exp,
+                                          where=np.where), dtype=float)
     return y if y.ndim else float(y)
 
 
@@ -56,11 +65,12 @@ def reflex_pulse(t, detection_time, t1: float, t2: float, theta_r: float) -> np.
     return np.where((t0 != _NOT_DETECTED) & (t1 <= since) & (since < t2), theta_r, 0.0)
 
 
-class ReflexGenerator(LeafSystem):
+class ReflexGenerator(SymbolicBlock):
     """The landing reflex of Fig. 6 as a knee-reference offset.
 
     pulse(t) = theta_r for t1 <= t - t0 < t2, else 0
-    T dy/dt + y = pulse,  y = 0 before the pulse    (first-order low-pass, solved in closed form)
+    T dy/dt + y = pulse,  y = 0 before the pulse    (first-order low-pass, solved in closed form:
+                                                     `filtered_pulse_law`, a function of time)
 
     t0 = 0 (release) with trigger "time", the paper's policy that does not know the impact.
     With trigger "contact" or "torque" t0 is the time the impact is detected: at the first
@@ -71,6 +81,12 @@ class ReflexGenerator(LeafSystem):
     control period, so the controller, which samples at the same instants, sees the reflex start
     one period after the crossing at the earliest.  theta_r > 0 asks for more knee flexion
     (a retraction).
+
+    A `SymbolicBlock`: the outputs are a `SymbolicVectorSystem`'s functions of time, the
+    detection state and the parameters (no direct feedthrough); the detector is its periodic
+    discrete update.  It samples at the controller's instants and, as every update of an
+    instant, sees the state before them: the controller's sample at the detecting instant
+    still reads the offset of "not detected".
 
     .. pydrake_system::
 
@@ -91,9 +107,9 @@ class ReflexGenerator(LeafSystem):
         detection_time: t0 [s] (the state); -1 while no impact has been detected (always 0
             for "time").
 
-    Numeric parameters (`ReflexParams`): t1 [s], t2 [s], theta_r [rad], filter_time_constant
-    T [s], trigger (index in TRIGGERS), detection_latency [s], contact_force_threshold [N],
-    torque_threshold [N m].
+    Numeric parameters (`ReflexParams`, `reflex_params_vector`): t1 [s], t2 [s], theta_r [rad],
+    filter_time_constant T [s], trigger (index in TRIGGERS), detection_latency [s],
+    contact_force_threshold [N], torque_threshold [N m].
 
     Args:
         reflex: the default parameters.
@@ -103,70 +119,36 @@ class ReflexGenerator(LeafSystem):
     def __init__(self, reflex: ReflexConfig, *, period: float):
         super().__init__()
         self._trigger = reflex.trigger
-        self._params_index = self.DeclareNumericParameter(
-            BasicVector(reflex_params_vector(reflex)))
-        timed = reflex.trigger == "time"
-        self._detection = self.DeclareDiscreteState([0.0 if timed else _NOT_DETECTED])
-        self._grf = self.DeclareVectorInputPort("ground_reaction_force", 2)
-        self._measured_torque = self.DeclareVectorInputPort("measured_torque", 1)
-        if not timed:  # the detector exists only for a detected trigger (structure)
-            self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._detect)
-        tickets = {self.time_ticket(), self.numeric_parameter_ticket(
-            NumericParameterIndex(self._params_index)),
-            self.discrete_state_ticket(self._detection)}
-        self.DeclareVectorOutputPort("knee_reference_offset", 1, self._calc_offset,
-                                     prerequisites_of_calc=tickets)
-        self.DeclareVectorOutputPort("pulse", 1, self._calc_pulse,
-                                     prerequisites_of_calc=tickets)
-        self.DeclareStateOutputPort("detection_time", self._detection)
+        t = Variable("t")
+        force_x, force_z, torque = (Variable(name) for name in ("F_x", "F_z", "tau_s"))
+        p = ReflexParams(np.array([Variable(name) for name in ReflexParams._fields]))
+        if reflex.trigger == "time":  # no detector: t0 = 0 (structure)
+            origin, state, dynamics = 0.0, [], []
+        else:  # the state: [detected (0 before the impact is detected, then 1), t0]
+            state = [Variable("detected"), Variable("detection_time")]
+            fired = logical_or(
+                logical_and(p.trigger == 1.0, force_z > p.contact_force_threshold),
+                logical_and(p.trigger != 1.0, abs(torque) > p.torque_threshold))
+            fires = logical_and(state[0] == 0.0, fired)
+            dynamics = [if_then_else(fires, 1.0, state[0]),
+                        if_then_else(fires, t + p.detection_latency, state[1])]
+            origin = if_then_else(state[0] == 0.0, _NOT_DETECTED, state[1])
+        since = t - origin
+        detected = origin != _NOT_DETECTED
+        offset = filtered_pulse_law(since, p.t1, p.t2, p.theta_r, p.filter_time_constant,
+                                    exp=exp, where=if_then_else)
+        pulse = if_then_else(logical_and(detected, logical_and(p.t1 <= since, since < p.t2)),
+                             p.theta_r, 0.0)
+        law = SymbolicVectorSystem(
+            time=t, state=state, input=[force_x, force_z, torque], parameter=list(p[:]),
+            dynamics=dynamics,
+            output=[if_then_else(detected, offset, 0.0), pulse, origin + 0.0 * t],
+            time_period=period if state else 0.0)
+        self._build(law, [("ground_reaction_force", 2), ("measured_torque", 1)],
+                    [("knee_reference_offset", 1), ("pulse", 1), ("detection_time", 1)],
+                    default_parameters=reflex_params_vector(reflex))
 
     @property
     def trigger(self) -> str:
         """The trigger this generator was built for (structural)."""
         return self._trigger
-
-    def params_index(self) -> int:
-        """The index of the `ReflexParams` numeric parameter."""
-        return self._params_index
-
-    def _origin(self, context) -> float | None:
-        """t0, or None when the triggering impact has not been detected yet."""
-        detected = context.get_discrete_state(self._detection).GetAtIndex(0)
-        return None if detected == _NOT_DETECTED else detected
-
-    def _detect(self, context, discrete_state):
-        (_, _, _, _, trigger, latency, force_threshold,
-         torque_threshold) = context.get_numeric_parameter(self._params_index).value()
-        if context.get_discrete_state(self._detection).GetAtIndex(0) != _NOT_DETECTED:
-            return
-        if trigger == 1.0:
-            fired = self._grf.Eval(context)[1] > force_threshold
-        else:
-            fired = abs(self._measured_torque.Eval(context)[0]) > torque_threshold
-        if fired:
-            discrete_state.get_mutable_vector(self._detection).SetAtIndex(
-                0, context.get_time() + latency)
-
-    def _calc_offset(self, context, output):
-        t1, t2, theta_r, T = context.get_numeric_parameter(self._params_index).value()[:4].tolist()
-        t0 = context.get_discrete_state(self._detection).GetAtIndex(0)
-        output.SetAtIndex(0, 0.0 if t0 == _NOT_DETECTED else
-                          _filtered_pulse_scalar(context.get_time() - t0, t1, t2, theta_r, T))
-
-    def _calc_pulse(self, context, output):
-        t1, t2, theta_r = context.get_numeric_parameter(self._params_index).value()[:3]
-        t0 = self._origin(context)
-        output.SetAtIndex(0, float(reflex_pulse(context.get_time(),
-                                                _NOT_DETECTED if t0 is None else t0,
-                                                t1, t2, theta_r)))
-
-
-def _filtered_pulse_scalar(t: float, t1: float, t2: float, theta_r: float, T: float) -> float:
-    """`filtered_pulse` for one time, without numpy overhead (called at every sample)."""
-    if t < t1:
-        return 0.0
-    if T <= 0.0:
-        return theta_r if t < t2 else 0.0
-    if t < t2:
-        return theta_r * (1.0 - math.exp(-(t - t1) / T))
-    return theta_r * (1.0 - math.exp(-(t2 - t1) / T)) * math.exp(-(t - t2) / T)

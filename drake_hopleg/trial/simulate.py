@@ -134,11 +134,9 @@ class _StageDiagram:
 
 def _set_parameters(h, context, config: Scenario) -> None:
     """Sets the numeric parameters of the blocks with handles `h` in the root `context`."""
-    for system, vector in ((h.controller, controller_params_vector(config.controller,
-                                                                   config.motor)),
-                           (h.reflex, reflex_params_vector(config.reflex))):
-        system.GetMyMutableContextFromRoot(context).get_mutable_numeric_parameter(
-            system.params_index()).SetFromVector(vector)
+    h.reflex.set_parameter_vector(context, reflex_params_vector(config.reflex))
+    h.controller.set_parameter_vector(context, controller_params_vector(config.controller,
+                                                                        config.motor))
     h.motor.set_parameter_vector(context, motor_params_vector(config.motor))
     h.transmission.set_parameters(context, config.transmission)
     h.motor_torque.set_parameters(context, config.motor)
