@@ -6,8 +6,8 @@
     SeriesElasticTransmission --motor_state--> TransmissionTorques --link_torque--> MultibodyPlant
     MultibodyPlant --state--> knee_state_selector --knee_state--> controller, transmission,
     transmission_torques;  TransmissionTorques --deflection_torque--> controller, reflex;
-    motor_state --> motor_speed_selector --motor_speed--> motor (back-EMF), motor_torque and
-    controller (current limit)
+    TransmissionTorques --motor_speed--> motor (back-EMF), motor_torque and controller (current
+    limit)
     MultibodyPlant --generalized_contact_forces, hip angle--> GroundReactionSensor
     everything that a drop reports --> "drop_recorder" (a sub-diagram with one named input per
     channel, multiplexed into one VectorLogSink "drop_logger") at the log period.
@@ -15,7 +15,7 @@
 No Python runs while the diagram steps: the four blocks are `SymbolicBlock`s (each block's
 equations as one `SymbolicVectorSystem`, evaluated in C++, in a named Diagram with the block's
 ports), and every other system is Drake's (`MotorTorque`, `TransmissionTorques`,
-`GroundReactionSensor`, the selectors, the recorder).  Every update of an instant sees the
+`GroundReactionSensor`, the two selectors, the recorder).  Every update of an instant sees the
 state before that instant's updates; the controller's `voltage` is the new sample's voltage at a
 sample instant (direct feedthrough), so the motor's step from a sample already sees it.
 """
@@ -228,14 +228,13 @@ def make_drop_diagram(config: Scenario, *, time_step: float | None = None, meshc
     link_torque = torques.GetOutputPort("link_torque")
     deflection_torque = torques.GetOutputPort("deflection_torque")
     connect(deflection_torque, controller.GetInputPort("measured_torque"))
-    motor_speed = builder.AddNamedSystem("motor_speed_selector", MatrixGain(np.array([[0.0, 1.0]])))
-    connect(transmission.GetOutputPort("motor_state"), motor_speed.get_input_port())
-    connect(motor_speed.get_output_port(), controller.GetInputPort("motor_speed"))
+    motor_speed = torques.GetOutputPort("motor_speed")
+    connect(motor_speed, controller.GetInputPort("motor_speed"))
     connect(controller.GetOutputPort("voltage"), motor.GetInputPort("voltage"))
-    connect(motor_speed.get_output_port(), motor.GetInputPort("motor_speed"))
+    connect(motor_speed, motor.GetInputPort("motor_speed"))
     connect(motor.GetOutputPort("current"), motor_torque.GetInputPort("current"))
     connect(controller.GetOutputPort("voltage"), motor_torque.GetInputPort("voltage"))
-    connect(motor_speed.get_output_port(), motor_torque.GetInputPort("motor_speed"))
+    connect(motor_speed, motor_torque.GetInputPort("motor_speed"))
     connect(motor_torque.GetOutputPort("motor_torque"), transmission.GetInputPort("motor_torque"))
     connect(link_torque, plant.get_actuation_input_port())
     connect(plant.get_state_output_port(), hip_angle.get_input_port())

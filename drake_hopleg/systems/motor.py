@@ -7,8 +7,7 @@ import math
 import numpy as np
 from pydrake.common.containers import namedview
 from pydrake.symbolic import Variable, exp
-from pydrake.systems.framework import Diagram, DiagramBuilder
-from pydrake.systems.primitives import ConstantVectorSource, Multiplexer, SymbolicVectorSystem
+from pydrake.systems.primitives import SymbolicVectorSystem
 
 from drake_hopleg.scenario import MotorConfig
 from drake_hopleg.systems.symbolic_block import SymbolicBlock
@@ -108,13 +107,11 @@ def mean_current(current, voltage, motor_speed, back_emf_constant, resistance, i
     return i_ss + (current - i_ss) * c
 
 
-class MotorTorque(Diagram):
+class MotorTorque(SymbolicBlock):
     """The torque the motor hands to the rotor over the coming step, K_t i_mean (`DcMotor`).
 
-    A small Diagram of C++ systems (the inputs and the motor's parameters multiplexed into a
-    `SymbolicVectorSystem` of `mean_current`), so a drop evaluates it every step without a
-    Python call.  K_t, K_w, R, L are the value of its "parameters" source (a numeric parameter
-    of its Context, `set_parameters`), the same numbers as the motor's.
+    A `SymbolicBlock` of `mean_current` (C++, no Python call per step) whose parameters are the
+    motor's (`MotorParams`, the same numbers as `DcMotor`'s; `set_parameters`).
 
     .. pydrake_system::
 
@@ -142,23 +139,12 @@ class MotorTorque(Diagram):
         x = [Variable(name) for name in ("current", "voltage", "motor_speed")]
         p = [Variable(name) for name in MotorParams._fields]
         Kt, Kw, R, L = p
-        builder = DiagramBuilder()
-        inputs = builder.AddNamedSystem("inputs", Multiplexer([1, 1, 1, len(p)]))
-        parameters = builder.AddNamedSystem("parameters",
-                                            ConstantVectorSource(motor_params_vector(motor)))
-        law = builder.AddNamedSystem("law", SymbolicVectorSystem(
-            input=x + p, output=[Kt * mean_current(*x, Kw, R, L, time_step, exp=exp)]))
-        builder.Connect(parameters.get_output_port(), inputs.get_input_port(3))
-        builder.Connect(inputs.get_output_port(), law.get_input_port())
-        for index, name in enumerate(("current", "voltage", "motor_speed")):
-            builder.ExportInput(inputs.get_input_port(index), name)
-        builder.ExportOutput(law.get_output_port(), "motor_torque")
-        builder.BuildInto(self)
-        self._parameters = parameters
+        law = SymbolicVectorSystem(
+            input=x, parameter=p, output=[Kt * mean_current(*x, Kw, R, L, time_step, exp=exp)])
+        self._build(law, [(name, 1) for name in ("current", "voltage", "motor_speed")],
+                    [("motor_torque", 1)], default_parameters=motor_params_vector(motor))
 
     def set_parameters(self, root_context, motor: MotorConfig) -> None:
         """Sets K_t, K_w, R, L of `motor` in the root Context of the diagram holding this (or
         in this system's own Context)."""
-        self._parameters.get_mutable_source_value(
-            self._parameters.GetMyMutableContextFromRoot(root_context)).SetFromVector(
-            motor_params_vector(motor))
+        self.set_parameter_vector(root_context, motor_params_vector(motor))

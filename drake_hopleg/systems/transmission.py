@@ -7,13 +7,7 @@ import functools
 import numpy as np
 from pydrake.common.containers import namedview
 from pydrake.symbolic import Variable
-from pydrake.systems.framework import Diagram, DiagramBuilder
-from pydrake.systems.primitives import (
-    ConstantVectorSource,
-    Demultiplexer,
-    Multiplexer,
-    SymbolicVectorSystem,
-)
+from pydrake.systems.primitives import SymbolicVectorSystem
 
 from drake_hopleg.scenario import TransmissionConfig
 from drake_hopleg.systems.discretize import zoh_discretize
@@ -140,17 +134,15 @@ def transmission_torque_params_vector(transmission: TransmissionConfig) -> np.nd
     return np.array([t.gear_ratio, t.stiffness, t.damping])
 
 
-class TransmissionTorques(Diagram):
+class TransmissionTorques(SymbolicBlock):
     """The torques of the series spring-damper (eq. 4): the link torque and the torque sensor.
 
     tau   = K_h (theta_m / N - q_knee) + D_h (omega_m / N - dq_knee)     (`link_torque`)
     tau_s = K_h (theta_m / N - q_knee)                                    (`deflection_torque`)
 
-    A small Diagram of C++ systems (the inputs and the parameters multiplexed into a
-    `SymbolicVectorSystem` of the two functions, then split), so a drop evaluates the plant's
-    actuation and the torque sensor every step without a Python call.  N, K_h, D_h are the value
-    of its "parameters" source (a numeric parameter of its Context, `set_parameters`), the same
-    numbers as the transmission's.
+    and the rotor speed omega_m, for the motor's back-EMF and the current limit.  A
+    `SymbolicBlock` of the two functions (C++, no Python call per step) whose parameters N,
+    K_h, D_h are the transmission's (`TransmissionTorqueParams`; `set_parameters`).
 
     .. pydrake_system::
 
@@ -161,12 +153,14 @@ class TransmissionTorques(Diagram):
         output_ports:
         - link_torque
         - deflection_torque
+        - motor_speed
 
     Ports (SI):
         motor_state: [theta_m, omega_m] on the motor side [rad, rad/s].
         knee_state: [q_knee, dq_knee] [rad, rad/s] (flexion positive).
         link_torque: tau [N m], applied to the knee actuator of the plant.
         deflection_torque: tau_s [N m], the torque sensor.
+        motor_speed: omega_m [rad/s].
 
     Args:
         transmission: the default parameters.
@@ -177,31 +171,17 @@ class TransmissionTorques(Diagram):
         x = [Variable(name) for name in ("theta_m", "omega_m", "q_knee", "qdot_knee")]
         p = [Variable(name) for name in TransmissionTorqueParams._fields]
         N, stiffness, damping = p
-        builder = DiagramBuilder()
-        inputs = builder.AddNamedSystem("inputs", Multiplexer([2, 2, len(p)]))
-        # The parameters: a C++ source whose value is a numeric parameter of the Context.
-        parameters = builder.AddNamedSystem("parameters", ConstantVectorSource(
-            transmission_torque_params_vector(transmission)))
-        law = builder.AddNamedSystem("law", SymbolicVectorSystem(
-            input=x + p, output=[link_torque(N, stiffness, damping, *x),
-                                 deflection_torque(N, stiffness, x[0], x[2])]))
-        split = builder.AddNamedSystem("split", Demultiplexer(2, 1))
-        builder.Connect(parameters.get_output_port(), inputs.get_input_port(2))
-        builder.Connect(inputs.get_output_port(), law.get_input_port())
-        builder.Connect(law.get_output_port(), split.get_input_port())
-        builder.ExportInput(inputs.get_input_port(0), "motor_state")
-        builder.ExportInput(inputs.get_input_port(1), "knee_state")
-        builder.ExportOutput(split.get_output_port(0), "link_torque")
-        builder.ExportOutput(split.get_output_port(1), "deflection_torque")
-        builder.BuildInto(self)
-        self._parameters = parameters
+        law = SymbolicVectorSystem(
+            input=x, parameter=p, output=[link_torque(N, stiffness, damping, *x),
+                                          deflection_torque(N, stiffness, x[0], x[2]), x[1]])
+        self._build(law, [("motor_state", 2), ("knee_state", 2)],
+                    [("link_torque", 1), ("deflection_torque", 1), ("motor_speed", 1)],
+                    default_parameters=transmission_torque_params_vector(transmission))
 
     def set_parameters(self, root_context, transmission: TransmissionConfig) -> None:
         """Sets N, K_h, D_h of `transmission` in the root Context of the diagram holding this
         (or in this system's own Context)."""
-        self._parameters.get_mutable_source_value(
-            self._parameters.GetMyMutableContextFromRoot(root_context)).SetFromVector(
-            transmission_torque_params_vector(transmission))
+        self.set_parameter_vector(root_context, transmission_torque_params_vector(transmission))
 
 
 def link_torque(gear_ratio, stiffness, damping, theta_m, omega_m, q, qdot):
