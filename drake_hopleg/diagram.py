@@ -151,6 +151,23 @@ def _add_leg(parser: Parser, leg: LegConfig, ground: GroundConfig):
     return parser.AddModelsFromString(leg_urdf(leg, ground), "urdf")[0]
 
 
+def add_leg_plant(builder: DiagramBuilder, config: Scenario, *, time_step: float):
+    """Adds the leg's `MultibodyPlant` "plant" (step `time_step` [s], finalized) on its ground
+    and its SceneGraph to `builder`; returns (plant, scene_graph, the leg's model instance)."""
+    plant, scene_graph = AddMultibodyPlant(plant_config(config, time_step=time_step),
+                                           _scene_graph_config(), builder)
+    parser = Parser(plant)
+    configure_parser(parser)
+    model = _add_leg(parser, config.leg, config.ground)
+    plant.RenameModelInstance(model, MODEL_NAME)
+    register_ground(plant, config.ground, config.leg)
+    plant.mutable_gravity_field().set_gravity_vector([0.0, 0.0, -config.drop.gravity])
+    plant.Finalize()
+    plant.set_name("plant")
+    scene_graph.set_name("scene_graph")
+    return plant, scene_graph, model
+
+
 def make_drop_diagram(config: Scenario, *, time_step: float | None = None, meshcat=None,
                       visualization_period: float = 1 / 64, export_applied_force: bool = False):
     """Builds the drop diagram for `config` and returns (diagram, DropDiagramHandles).
@@ -172,17 +189,7 @@ def make_drop_diagram(config: Scenario, *, time_step: float | None = None, meshc
     sim = config.simulation
     step = sim.time_step if time_step is None else time_step
     builder = DiagramBuilder()
-    plant, scene_graph = AddMultibodyPlant(plant_config(config, time_step=step),
-                                           _scene_graph_config(), builder)
-    parser = Parser(plant)
-    configure_parser(parser)
-    model = _add_leg(parser, config.leg, config.ground)
-    plant.RenameModelInstance(model, MODEL_NAME)
-    register_ground(plant, config.ground, config.leg)
-    plant.mutable_gravity_field().set_gravity_vector([0.0, 0.0, -config.drop.gravity])
-    plant.Finalize()
-    plant.set_name("plant")
-    scene_graph.set_name("scene_graph")
+    plant, scene_graph, model = add_leg_plant(builder, config, time_step=step)
 
     slider, hip, knee = (plant.GetJointByName(n) for n in ("slider", "hip", "knee"))
     # The scene's default posture (what a default Context shows): knee at its initial angle,

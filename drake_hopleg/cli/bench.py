@@ -1,5 +1,7 @@
 """hopleg bench: per fidelity, wall time per drop trial, realtime factor, drops/s on all cores and
-the error of the peak link torque tau* on the four reference landings against a dt -> 0 run.
+the error of the peak link torque tau* on the four reference landings against a dt -> 0 run;
+with --baseline, the same trials timed against an earlier checkout of the package in the same
+run, with the share of the time in the plant, the blocks and the rest.
 
 The reference landings are the paper's two cases (0.2 m drop, 0.5 s horizon), each without a
 reflex and with a reflex near its optimum (`REFERENCE_LANDINGS`).  For each fidelity it runs every
@@ -7,16 +9,30 @@ landing `--repeats` times on one core after a warm-up and reports the median wal
 trial, the realtime factor (simulated seconds from release / wall seconds), tau* and its error
 against the same landing simulated at a `--reference-step` plant step throughout (1e-4 s, the
 fast fidelity at that step), and the throughput of a process pool with one worker per core.
-A benchmark: it prints numbers and judges nothing.
+
+`--baseline DIR` (a checkout of an earlier commit, e.g. `git worktree add /tmp/base 319ccae`)
+times the same trials in child processes of this package (A) and of DIR's (B), in turn (B A B A
+..., `--rounds` pairs), and prints per fidelity the median wall and CPU time per trial of each
+with the ratio A/B (the median of the per-round ratios, with their range): a machine whose
+speed drifts slows both alike.  The time of a trial is split into the plant (the same
+`MultibodyPlant` stepped alone over the trial's stages with the trial's link torque, measured
+in A's child: the plant is the same in both), the rest of `Simulator.AdvanceTo` (the blocks and
+the framework: the systems around the plant, their ports and caches) and the rest (Python: the
+trial's set-up, its loop between stages, the series and metrics).  A benchmark: it prints numbers
+and judges nothing; on a loaded machine (load average above the cores) it says so.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import statistics
+import subprocess
+import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
 
 from drake_hopleg.scenario import FIDELITIES, load_scenario
 
@@ -56,7 +72,151 @@ def reference_peak_torques(step: float) -> list[float]:
             for case, reflex in REFERENCE_LANDINGS]
 
 
+# -- the timed trials (run in a child process of either version of the package) ---------------
+
+
+def _timed_simulator_class():
+    """A `Simulator` that adds the wall time of its `AdvanceTo` calls to `spent` [s]."""
+    from pydrake.systems.analysis import Simulator
+
+    class TimedSimulator(Simulator):
+        spent = 0.0
+
+        def AdvanceTo(self, boundary_time, *args, **kwargs):  # noqa: N802 (Drake's name)
+            start = time.perf_counter()
+            try:
+                return super().AdvanceTo(boundary_time, *args, **kwargs)
+            finally:
+                TimedSimulator.spent += time.perf_counter() - start
+
+    return TimedSimulator
+
+
+def _plant_alone_time(result) -> float:
+    """The wall time [s] of the trial's plant stepped alone over the trial's stages (each at its
+    step), driven by the trial's logged link torque (zero-order hold), from the logged state at
+    each stage's start."""
+    import numpy as np
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import TrajectorySource
+    from pydrake.trajectories import PiecewisePolynomial
+
+    from drake_hopleg.diagram import add_leg_plant
+
+    s, spent = result.series, 0.0
+    rates = [np.gradient(s.slider_height, s.time), np.gradient(s.hip_angle, s.time)]
+    for stage in result.stages:
+        builder = DiagramBuilder()
+        plant, _, _ = add_leg_plant(builder, result.config, time_step=stage.time_step)
+        torque = builder.AddSystem(TrajectorySource(PiecewisePolynomial.ZeroOrderHold(
+            s.time, s.link_torque[np.newaxis, :])))
+        builder.Connect(torque.get_output_port(), plant.get_actuation_input_port())
+        simulator = Simulator(builder.Build())
+        context = simulator.get_mutable_context()
+        k = int(np.searchsorted(s.time, stage.start - 1e-9))
+        context.SetTime(stage.start)
+        plant.SetPositionsAndVelocities(plant.GetMyMutableContextFromRoot(context), [
+            s.slider_height[k], s.hip_angle[k], s.knee_angle[k], rates[0][k], rates[1][k],
+            s.knee_velocity[k]])
+        simulator.Initialize()
+        start = time.perf_counter()
+        simulator.AdvanceTo(stage.end)
+        spent += time.perf_counter() - start
+    return spent
+
+
+def time_trials(fidelities: list[str], repeats: int, *, plant: bool) -> dict:
+    """Per fidelity, medians per trial over REFERENCE_LANDINGS x `repeats` (after a warm-up of
+    each) [s]: "wall", "cpu" (this process's CPU time), "advance" (inside Simulator.AdvanceTo)
+    and, with `plant`, "plant" (`_plant_alone_time`).  Uses only `simulate_drop`, so it times
+    any version of the package."""
+    import drake_hopleg.trial.simulate as simulate_module
+
+    timed = _timed_simulator_class()
+    simulate_module.Simulator = timed  # the stage diagrams are built with it
+    out = {}
+    for fidelity in fidelities:
+        rows = {"wall": [], "cpu": [], "advance": [], "plant": []}
+        for case, reflex in REFERENCE_LANDINGS:
+            config = _landing(case, [f"simulation.fidelity={fidelity}"])
+            result = simulate_module.simulate_drop(config, reflex)  # build and warm up
+            for _ in range(repeats):
+                advance, cpu, wall = timed.spent, time.process_time(), time.perf_counter()
+                result = simulate_module.simulate_drop(config, reflex)
+                rows["wall"].append(time.perf_counter() - wall)
+                rows["cpu"].append(time.process_time() - cpu)
+                rows["advance"].append(timed.spent - advance)
+                if plant:
+                    rows["plant"].append(_plant_alone_time(result))
+        out[fidelity] = {name: statistics.median(values) for name, values in rows.items()
+                         if values}
+    return out
+
+
+def _child(root: Path, fidelities: list[str], repeats: int, *, plant: bool) -> dict:
+    """`time_trials` in a child process that imports `drake_hopleg` from `root`."""
+    env = dict(os.environ, PYTHONPATH=str(root))
+    command = [sys.executable, str(Path(__file__).resolve()), "--child", ",".join(fidelities),
+               str(repeats), "1" if plant else "0"]
+    done = subprocess.run(command, env=env, capture_output=True, text=True, check=False,
+                          cwd=str(root))
+    if done.returncode != 0:
+        raise RuntimeError(f"hopleg bench: the timing child of {root} failed:\n{done.stderr}")
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def _revision(root: Path) -> str:
+    done = subprocess.run(["git", "-C", str(root), "rev-parse", "--short", "HEAD"],
+                          capture_output=True, text=True, check=False)
+    return done.stdout.strip() or str(root)
+
+
+def _machine_state() -> str:
+    load, cores = os.getloadavg()[0], os.cpu_count() or 1
+    return (f"load average {load:.1f} on {cores} cores" +
+            (": loaded, compare the ratios" if load > cores else ""))
+
+
+def compare_to_baseline(baseline: Path, fidelities: list[str], *, repeats: int,
+                        rounds: int) -> None:
+    """Prints A (this package) against B (`baseline`) per fidelity, interleaved B A B A ..."""
+    import drake_hopleg
+
+    root = Path(drake_hopleg.__file__).resolve().parents[1]
+    a_runs, b_runs = [], []
+    for _ in range(rounds):
+        b_runs.append(_child(baseline, fidelities, repeats, plant=False))
+        a_runs.append(_child(root, fidelities, repeats, plant=True))
+    print(f"\nA = {_revision(root)} ({root}), B = {_revision(baseline)} ({baseline}); "
+          f"{rounds} rounds B A, {repeats} x {len(REFERENCE_LANDINGS)} trials each; "
+          f"{_machine_state()}")
+    for fidelity in fidelities:
+        print(f"\nfidelity {fidelity!r}, per trial (medians over the rounds)")
+        print(f"  {'':4} {'wall':>9} {'cpu':>9} {'plant':>7} {'blocks':>7} {'rest':>7}")
+        plant = statistics.median(run[fidelity]["plant"] for run in a_runs)
+        for name, runs in (("B", b_runs), ("A", a_runs)):
+            wall = statistics.median(run[fidelity]["wall"] for run in runs)
+            cpu = statistics.median(run[fidelity]["cpu"] for run in runs)
+            advance = statistics.median(run[fidelity]["advance"] for run in runs)
+            shares = [plant / wall, max(advance - plant, 0.0) / wall, (wall - advance) / wall]
+            print(f"  {name:4} {wall * 1e3:>6.1f} ms {cpu * 1e3:>6.1f} ms "
+                  + " ".join(f"{100 * x:>6.0f}%" for x in shares))
+        for figure in ("wall", "cpu"):
+            ratios = [a[fidelity][figure] / b[fidelity][figure]
+                      for a, b in zip(a_runs, b_runs, strict=True)]
+            print(f"  A/B {figure}: {statistics.median(ratios):.2f} "
+                  f"(rounds {min(ratios):.2f}-{max(ratios):.2f})")
+    print("  plant = the plant stepped alone over the same stages (A's child); blocks = the rest "
+          "of Simulator.AdvanceTo; rest = Python outside it")
+
+
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["--child"]:  # a timing child (see `_child`): one JSON line out
+        fidelities, repeats, plant = argv[1].split(","), int(argv[2]), argv[3] == "1"
+        print(json.dumps(time_trials(fidelities, repeats, plant=plant)))
+        return 0
     parser = argparse.ArgumentParser(prog="hopleg bench", description=__doc__)
     parser.add_argument("--repeats", type=int, default=7,
                         help="timed trials per landing and fidelity (after one warm-up)")
@@ -67,14 +227,20 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--pool-trials", type=int, default=40,
                         help="trials in the throughput test (per fidelity)")
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    parser.add_argument("--baseline", type=Path, default=None,
+                        help="a checkout of an earlier commit to time against (its root folder)")
+    parser.add_argument("--rounds", type=int, default=3,
+                        help="with --baseline: B A pairs of timing children")
     args = parser.parse_args(argv)
-    if args.repeats < 1 or args.pool_trials < 1 or args.workers < 1:
-        parser.error("--repeats, --pool-trials and --workers must be >= 1")
+    if args.repeats < 1 or args.pool_trials < 1 or args.workers < 1 or args.rounds < 1:
+        parser.error("--repeats, --pool-trials, --workers and --rounds must be >= 1")
+    if args.baseline is not None and not (args.baseline / "drake_hopleg").is_dir():
+        parser.error(f"--baseline {args.baseline}: no drake_hopleg package in that folder")
     from drake_hopleg.trial.simulate import simulate_drop
 
     fidelities = args.fidelity or list(FIDELITIES)
     references = reference_peak_torques(args.reference_step)
-    print(f"tau* reference: plant step {args.reference_step:g} s throughout")
+    print(f"tau* reference: plant step {args.reference_step:g} s throughout; {_machine_state()}")
     import multiprocessing
 
     for fidelity in fidelities:
@@ -108,4 +274,11 @@ def main(argv: list[str] | None = None) -> int:
             elapsed = time.perf_counter() - start
         print(f"  pool of {args.workers} workers: {len(jobs) / elapsed:.1f} drops/s "
               f"({len(jobs)} trials in {elapsed:.2f} s)")
+    if args.baseline is not None:
+        compare_to_baseline(args.baseline.resolve(), fidelities, repeats=args.repeats,
+                            rounds=args.rounds)
     return 0
+
+
+if __name__ == "__main__":  # a timing child of `compare_to_baseline`
+    sys.exit(main())

@@ -36,6 +36,7 @@ from __future__ import annotations
 import collections
 import copy
 import math
+import threading
 import time
 
 import numpy as np
@@ -502,25 +503,31 @@ def _switch(source: _StageDiagram, target: _StageDiagram | None, stages: list[St
     return target
 
 
-_SIMULATORS: collections.OrderedDict[tuple, DropSimulator] = collections.OrderedDict()
-MAX_SIMULATORS = 8  # structures kept per process; a study of sampled robots meets thousands
+# One cache per thread: a DropSimulator's Contexts are not shared, and with no Python system in
+# the diagram `Simulator.AdvanceTo` releases the GIL, so threads that each own their simulators
+# run trials in parallel.
+_THREAD_SIMULATORS = threading.local()
+MAX_SIMULATORS = 8  # structures kept per thread; a study of sampled robots meets thousands
 
 
 def get_simulator(config: Scenario) -> DropSimulator:
-    """The process-wide `DropSimulator` for the structure of `config` (built on first use).
+    """This thread's `DropSimulator` for the structure of `config` (built on first use).
 
     The `MAX_SIMULATORS` most recently used structures are kept; older ones are dropped, so a
     process that simulates many different legs or grounds does not grow without bound.
     """
+    simulators = getattr(_THREAD_SIMULATORS, "simulators", None)
+    if simulators is None:
+        simulators = _THREAD_SIMULATORS.simulators = collections.OrderedDict()
     key = structural_key(config)
-    simulator = _SIMULATORS.get(key)
+    simulator = simulators.get(key)
     if simulator is None:
         simulator = DropSimulator(config)
-        _SIMULATORS[key] = simulator
-        while len(_SIMULATORS) > MAX_SIMULATORS:
-            _SIMULATORS.popitem(last=False)
+        simulators[key] = simulator
+        while len(simulators) > MAX_SIMULATORS:
+            simulators.popitem(last=False)
     else:
-        _SIMULATORS.move_to_end(key)
+        simulators.move_to_end(key)
     return simulator
 
 
