@@ -80,3 +80,29 @@ def test_trials_on_threads_equal_trials_in_turn():
     for thread in threads:
         thread.join()
     assert [results[i] for i in range(len(reflexes))] == expected
+
+
+@pytest.mark.parametrize("time_step", [2.5e-4, 1e-3])
+def test_linearized_motor_is_the_zoh_of_eq_3(time_step):
+    # The symbolic block converts to AutoDiff: Drake's Linearize of the motor's step equals the
+    # block-matrix-exponential ZOH of the continuous eq. 3 (x = i, u = [v, omega_m]).
+    from pydrake.systems.framework import InputPortIndex, OutputPortIndex
+    from pydrake.systems.primitives import Linearize
+
+    from drake_hopleg.systems.discretize import zoh_discretize
+    from drake_hopleg.systems.motor import DcMotor
+
+    motor = MotorConfig()
+    system = DcMotor(motor, time_step=time_step)
+    context = system.CreateDefaultContext()
+    for name in ("voltage", "motor_speed"):
+        system.GetInputPort(name).FixValue(context, [0.0])
+    R, L, Kw = motor.resistance, motor.inductance, motor.back_emf_constant
+    Ad, Bd = zoh_discretize(np.array([[-R / L]]), np.array([[1.0 / L, -Kw / L]]), time_step)
+    for column in (0, 1):
+        linear = Linearize(system, context, input_port_index=InputPortIndex(column),
+                           output_port_index=OutputPortIndex(0))
+        assert linear.time_period() == time_step
+        np.testing.assert_allclose(linear.A(), Ad, rtol=1e-12)
+        np.testing.assert_allclose(linear.B(), Bd[:, [column]], rtol=1e-12)
+        np.testing.assert_allclose(linear.C(), [[1.0]])
