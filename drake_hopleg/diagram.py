@@ -35,6 +35,7 @@ from pydrake.systems.primitives import MatrixGain, Multiplexer, VectorLogSink
 
 from drake_hopleg.model.ground import register_ground
 from drake_hopleg.model.kinematics import initial_hip_angle, initial_slider_height
+from drake_hopleg.model.plant_parameters import plant_structure
 from drake_hopleg.model.urdf import MODEL_NAME, URDF_URL, configure_parser, leg_urdf
 from drake_hopleg.scenario import GroundConfig, LegConfig, Scenario
 from drake_hopleg.systems.controller import ControllerState, ImpedanceController
@@ -106,12 +107,13 @@ def _make_recorder(log_period: float):
 def structural_key(config: Scenario, *, time_step: float | None = None) -> tuple:
     """What a built diagram depends on; configs with the same key share one diagram.
 
-    Everything else (motor, transmission, gains, reflex, drop height, horizon...) is set per
+    Everything else (motor, transmission, gains, reflex, drop height, horizon, and the robot's
+    masses, inertias, damping and point-contact ground, `model.plant_parameters`) is set per
     trial in the Context.  `time_step` is the plant step of the diagram (default
     simulation.time_step).
     """
     sim = config.simulation
-    return (dataclasses.astuple(config.leg), dataclasses.astuple(config.ground),
+    return (plant_structure(config),
             sim.time_step if time_step is None else time_step, sim.sap_near_rigid_threshold,
             sim.log_period, config.controller.period, config.controller.max_delay,
             config.reflex.trigger, config.drop.gravity)

@@ -24,6 +24,8 @@ from drake_hopleg.scenario import GroundConfig, LegConfig
 PACKAGE_NAME = "drake_hopleg"
 URDF_URL = "package://drake_hopleg/hopleg.urdf"
 MODEL_NAME = "hopleg"
+# The base (hip housing) central inertia about each axis [kg m^2] ([A], urdf/README.md).
+BASE_INERTIA = 0.01
 
 
 def model_directory() -> Path:
@@ -73,7 +75,7 @@ def leg_urdf(leg: LegConfig, ground: GroundConfig) -> str:
      Regenerate with `hopleg model`.  Sources of every number: urdf/README.md. -->
 <robot name="{MODEL_NAME}" xmlns:drake="http://drake.mit.edu">
   <link name="base">
-{_inertial(leg.base_mass, 0.0, 0.01)}    <visual>
+{_inertial(leg.base_mass, 0.0, BASE_INERTIA)}    <visual>
       <geometry><box size="{bx} {by} {bz}"/></geometry>
       <material name="carriage"><color rgba="0.3 0.3 0.35 1"/></material>
     </visual>

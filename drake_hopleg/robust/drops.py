@@ -2,10 +2,11 @@
 envelope, and the robust reflex of a scenario (`learn_robust_reflex`).
 
 `ModelDropTrials(values, reflexes)` applies one sampled model (`UncertaintyModel.apply`) to the
-scenario, builds that model's drop diagram once (`trial.simulate.DropSimulator`: sampled leg
-and ground numbers are structural) and simulates every reflex on it, returning one outcome per
-reflex: the reward r = exp(-c tau*) (0 for a failed drop), tau* [N m] and the drive-limit check
-of `trial.safety.safety_check` (link torque, motor torque, current).  It is a frozen, picklable
+scenario and simulates every reflex on the process's drop simulator of its structure
+(`trial.simulate.get_simulator`: a sampled robot's numbers are set in the Context, so one built
+diagram serves every model), returning one outcome per reflex: the reward r = exp(-c tau*) (0 for
+a failed drop), tau* [N m] and the drive-limit check of `trial.safety.safety_check` (link
+torque, motor torque, current).  It is a frozen, picklable
 value, so it travels to any worker (process pool, Dask).
 """
 
@@ -140,13 +141,13 @@ class ModelDropTrials:
                  reflexes: Sequence[Mapping[str, float] | Reflex]) -> list[dict[str, Any]]:
         """The outcomes of `reflexes` (Reflex or parameter dicts, {t1, duration, theta_r} or
         {t1, t2, theta_r}) on the model `values`."""
-        from drake_hopleg.trial.simulate import DropSimulator
+        from drake_hopleg.trial.simulate import get_simulator
 
         try:
             config = self.model_config(values)
         except ConfigError as error:
             return [_failed_outcome(f"rejected model: {error}") for _ in reflexes]
-        simulator = DropSimulator(config)
+        simulator = get_simulator(config)
         return [simulate_on_model(simulator, config,
                                   r if isinstance(r, Reflex) else Reflex.from_params(r))
                 for r in reflexes]

@@ -138,10 +138,10 @@ class EnvelopeTask:
     def one(self, values: Sequence[float]) -> dict[str, Any]:
         """{strategy: {safe_height, unsafe_height, safe_at_hi, unsafe_at_lo}} of one model,
         and "simulations"."""
-        from drake_hopleg.trial.simulate import DropSimulator
+        from drake_hopleg.trial.simulate import get_simulator
 
         model = self.trials.model_config(values)
-        simulator = DropSimulator(model)
+        simulator = get_simulator(model)  # one diagram for every sampled model
         counter = [0]
         passive = self._search(simulator, model, EnvelopeStrategy("none"), self.search.lo,
                                counter)

@@ -166,23 +166,18 @@ def _with_fidelity(config: Scenario, fidelity: str) -> Scenario:
 
 
 class _Simulators:
-    """The drop simulators of one model evaluation, one per structure (dropped afterwards: a
-    sampled robot's structure is never seen again)."""
+    """The drops of one model evaluation, counted; every one runs on the process's simulator of
+    its structure (`trial.simulate.get_simulator`): a sampled robot's numbers are set in the
+    Context (`model.plant_parameters`), so one built diagram serves every sampled robot."""
 
     def __init__(self) -> None:
-        self._by_key: dict[tuple, Any] = {}
         self.drops = 0
 
     def run(self, config: Scenario):
-        from drake_hopleg.diagram import structural_key
-        from drake_hopleg.trial.simulate import DropSimulator
+        from drake_hopleg.trial.simulate import get_simulator
 
-        key = structural_key(config)
-        simulator = self._by_key.get(key)
-        if simulator is None:
-            simulator = self._by_key[key] = DropSimulator(config)
         self.drops += 1
-        return simulator.run(config)
+        return get_simulator(config).run(config)
 
 
 @dataclass(frozen=True)
@@ -345,8 +340,8 @@ def run_sensitivity(out_dir: Path, *, quick: bool = False, seed: int = 0,
         config = load_scenario(case)
         h0 = passive_safe_height(config, model, settings)
         for strategy in settings.strategies:
-            # An executor per leg and strategy: each sampled robot builds its own diagram and
-            # pydrake keeps about 5 MB of each, so fresh workers bound what a worker holds.
+            # An executor per leg and strategy (fresh workers per section; a sampled robot no
+            # longer builds a diagram of its own, `model.plant_parameters`).
             executor = make_executor(workers, scheduler)
             try:
                 reflex = None

@@ -43,6 +43,7 @@ from pydrake.systems.analysis import Simulator
 
 from drake_hopleg.diagram import log_slices, make_drop_diagram, structural_key
 from drake_hopleg.model.kinematics import FootKinematics, initial_hip_angle
+from drake_hopleg.model.plant_parameters import set_plant_parameters
 from drake_hopleg.scenario import FIDELITIES, ReflexConfig, Scenario, validate
 from drake_hopleg.systems.controller import ControllerState, controller_params_vector
 from drake_hopleg.systems.motor import motor_params_vector
@@ -144,6 +145,7 @@ def _set_parameters(h, context, config: Scenario) -> None:
             system.params_index()).SetFromVector(vector)
     h.motor_torque.set_parameters(context, config.motor)
     h.transmission_torques.set_parameters(context, config.transmission)
+    set_plant_parameters(h, context, config)
 
 
 class DropSimulator:
@@ -213,7 +215,7 @@ class DropSimulator:
         validate(config)
         if structural_key(config) != self._key:
             raise ValueError("DropSimulator.run: config differs in its structural part "
-                             "(leg, ground, time steps); use simulate_drop()")
+                             "(leg geometry, ground model, time steps); use simulate_drop()")
         start = time.perf_counter()
         forced: list[float] = []
         previous = None
@@ -506,7 +508,10 @@ def _switch(source: _StageDiagram, target: _StageDiagram | None, stages: list[St
 
 
 _SIMULATORS: collections.OrderedDict[tuple, DropSimulator] = collections.OrderedDict()
-MAX_SIMULATORS = 8  # structures kept per process; a study of sampled robots meets thousands
+# Structures kept per process.  A sampled robot of the robust studies is not a new structure
+# (its numbers are set in the Context, `model.plant_parameters`); a leg geometry, a ground model
+# or a time step is.
+MAX_SIMULATORS = 8
 
 
 def get_simulator(config: Scenario) -> DropSimulator:
