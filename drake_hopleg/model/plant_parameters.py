@@ -14,7 +14,9 @@ numbers only (`drake_hopleg.robust.uncertainty`), so one built diagram serves ev
   source_id, geometry_id, properties, RoleAssign.kReplace)` on the SceneGraph's Context, which
   the plant's contact queries read.  SAP combines the two sides' point stiffnesses in series and
   adds their relaxation times; the ground side stays near rigid (`model.ground`), so the foot's
-  K and D/K set the law.
+  K and D/K set the law.  A role is replaced only where the Context's law differs (a trial of the
+  diagram's own numbers replaces none), and without the geometry's hydroelastic properties,
+  which point contact does not read and whose mesh a replacement would rebuild.
 
 The values set are those a diagram built for the config carries: the URDF writes the leg's
 numbers with 6 significant digits (`model.urdf.leg_urdf`), so they are rounded the same way
@@ -34,6 +36,7 @@ from pydrake.geometry import ProximityProperties, RoleAssign
 from pydrake.multibody.plant import CoulombFriction
 from pydrake.multibody.tree import RotationalInertia, SpatialInertia
 
+from drake_hopleg.model.ground import GROUND_POINT_STIFFNESS, GROUND_RELAXATION_TIME
 from drake_hopleg.model.urdf import BASE_INERTIA
 from drake_hopleg.scenario import Scenario
 
@@ -95,21 +98,42 @@ def set_plant_parameters(handles, context, config: Scenario) -> None:
     ground = config.ground
     scene_graph = handles.scene_graph
     scene_graph_context = scene_graph.GetMyMutableContextFromRoot(context)
+    current = scene_graph.get_query_output_port().Eval(scene_graph_context).inspector()
     inspector = scene_graph.model_inspector()
     source = plant.get_source_id()
-    leg_friction = CoulombFriction(as_built(ground.friction), as_built(ground.friction))
-    for body in _COLLISION_BODIES:
-        for geometry in plant.GetCollisionGeometriesForBody(plant.GetBodyByName(body)):
-            props = ProximityProperties(inspector.GetProximityProperties(geometry))
-            props.UpdateProperty("material", "point_contact_stiffness",
-                                 as_built(ground.stiffness))
-            props.UpdateProperty("material", "relaxation_time",
-                                 as_built(ground.damping / ground.stiffness))
-            props.UpdateProperty("material", "coulomb_friction", leg_friction)
-            scene_graph.AssignRole(scene_graph_context, source, geometry, props,
+    leg_mu, ground_mu = as_built(ground.friction), ground.friction
+    leg_law = (as_built(ground.stiffness), as_built(ground.damping / ground.stiffness), leg_mu,
+               leg_mu)
+    ground_law = (GROUND_POINT_STIFFNESS, GROUND_RELAXATION_TIME, ground_mu, ground_mu)
+    targets = [(plant.GetBodyByName(body), leg_law) for body in _COLLISION_BODIES]
+    for body, law in targets + [(plant.world_body(), ground_law)]:
+        for geometry in plant.GetCollisionGeometriesForBody(body):
+            if _law(current.GetProximityProperties(geometry)) == law:
+                continue  # already so in this Context (e.g. the diagram's own numbers)
+            scene_graph.AssignRole(scene_graph_context, source, geometry,
+                                   _point_properties(inspector, geometry, law),
                                    RoleAssign.kReplace)
-    for geometry in plant.GetCollisionGeometriesForBody(plant.world_body()):
-        props = ProximityProperties(inspector.GetProximityProperties(geometry))
-        props.UpdateProperty("material", "coulomb_friction",
-                             CoulombFriction(ground.friction, ground.friction))
-        scene_graph.AssignRole(scene_graph_context, source, geometry, props, RoleAssign.kReplace)
+
+
+def _law(props) -> tuple[float, float, float, float]:
+    """(point stiffness [N/m], relaxation time [s], static and dynamic friction [-]) of
+    proximity properties."""
+    friction = props.GetProperty("material", "coulomb_friction")
+    return (props.GetProperty("material", "point_contact_stiffness"),
+            props.GetProperty("material", "relaxation_time"), friction.static_friction(),
+            friction.dynamic_friction())
+
+
+def _point_properties(inspector, geometry, law) -> ProximityProperties:
+    """The geometry's model properties with the point-contact `law` (`_law`), without the
+    hydroelastic group: the plant's point contact does not read it, and replacing a role with
+    it rebuilds the geometry's hydroelastic mesh (about 60 ms a geometry)."""
+    props = ProximityProperties(inspector.GetProximityProperties(geometry))
+    stiffness, relaxation, mu_static, mu_dynamic = law
+    props.UpdateProperty("material", "point_contact_stiffness", stiffness)
+    props.UpdateProperty("material", "relaxation_time", relaxation)
+    props.UpdateProperty("material", "coulomb_friction", CoulombFriction(mu_static, mu_dynamic))
+    if props.HasGroup("hydroelastic"):
+        for name in list(props.GetPropertiesInGroup("hydroelastic")):
+            props.RemoveProperty("hydroelastic", name)
+    return props
