@@ -44,6 +44,7 @@ from pydrake.systems.analysis import Simulator
 
 from drake_hopleg.diagram import log_slices, make_drop_diagram, structural_key
 from drake_hopleg.model.kinematics import FootKinematics, initial_hip_angle
+from drake_hopleg.model.plant_parameters import set_plant_parameters
 from drake_hopleg.scenario import FIDELITIES, ReflexConfig, Scenario, validate
 from drake_hopleg.systems.controller import ControllerState, controller_params_vector
 from drake_hopleg.systems.motor import motor_params_vector
@@ -142,6 +143,7 @@ def _set_parameters(h, context, config: Scenario) -> None:
     h.transmission.set_parameters(context, config.transmission)
     h.motor_torque.set_parameters(context, config.motor)
     h.transmission_torques.set_parameters(context, config.transmission)
+    set_plant_parameters(h, context, config)
 
 
 class DropSimulator:
@@ -211,7 +213,7 @@ class DropSimulator:
         validate(config)
         if structural_key(config) != self._key:
             raise ValueError("DropSimulator.run: config differs in its structural part "
-                             "(leg, ground, time steps); use simulate_drop()")
+                             "(leg geometry, ground model, time steps); use simulate_drop()")
         start = time.perf_counter()
         forced: list[float] = []
         previous = None
@@ -505,9 +507,11 @@ def _switch(source: _StageDiagram, target: _StageDiagram | None, stages: list[St
 
 # One cache per thread: a DropSimulator's Contexts are not shared, and with no Python system in
 # the diagram `Simulator.AdvanceTo` releases the GIL, so threads that each own their simulators
-# run trials in parallel.
+# run trials in parallel.  A sampled robot of the robust studies is not a new structure (its
+# numbers are set in the Context, `model.plant_parameters`); a leg geometry, a ground model or a
+# time step is.
 _THREAD_SIMULATORS = threading.local()
-MAX_SIMULATORS = 8  # structures kept per thread; a study of sampled robots meets thousands
+MAX_SIMULATORS = 8  # structures kept per thread
 
 
 def get_simulator(config: Scenario) -> DropSimulator:
