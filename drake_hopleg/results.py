@@ -160,8 +160,35 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
 
 
 def atomic_write_json(path: str | os.PathLike, obj: Any) -> None:
-    """Writes `obj` as indented JSON to `path` atomically."""
-    atomic_write_text(path, json.dumps(obj, indent=2, sort_keys=True) + "\n")
+    """Writes `obj` as indented, strict JSON to `path` atomically (`json_clean`: NaN and
+    infinities become null, so browsers and jq read every result file)."""
+    atomic_write_text(path, strict_json(obj, indent=2, sort_keys=True) + "\n")
+
+
+def strict_json(obj: Any, **kwargs: Any) -> str:
+    """`json.dumps` of `json_clean(obj)` with allow_nan=False: never a bare NaN or Infinity."""
+    return json.dumps(json_clean(obj), allow_nan=False, **kwargs)
+
+
+def canonical_json(obj: Any) -> str:
+    """The canonical text content hashes are taken of: strict JSON (`strict_json`), sorted
+    keys, compact, ASCII.  A value and its copy read back from a file (NaN as null) hash the
+    same."""
+    return strict_json(obj, sort_keys=True, separators=(",", ":"), ensure_ascii=True)
+
+
+def _no_constant(name: str) -> Any:
+    raise ValueError(f"{name} is not strict JSON (a missing number is written as null)")
+
+
+def read_json(path: str | os.PathLike) -> Any:
+    """The data of a strict JSON file (`atomic_write_json`'s); null stays None.
+
+    Raises:
+        ValueError: not valid strict JSON (a bare NaN or Infinity included), or not UTF-8.
+        OSError: the file cannot be read.
+    """
+    return json.loads(Path(path).read_text(encoding="utf-8"), parse_constant=_no_constant)
 
 
 def atomic_save_npz(path: str | os.PathLike, **arrays: Any) -> None:

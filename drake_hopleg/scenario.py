@@ -33,14 +33,17 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import yaml
-from pydrake.common.yaml import yaml_dump_typed, yaml_load_data, yaml_load_typed
+from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 
 from drake_hopleg.results import atomic_write_text
-
-
-class ConfigError(ValueError):
-    """A configuration value is missing, unknown, of the wrong type or out of range."""
+from drake_hopleg.yaml_loader import (
+    ConfigError,
+    expect_bool,
+    expect_integer,
+    expect_number,
+    load_yaml,
+    read_yaml_text,
+)
 
 
 def _param(
@@ -402,51 +405,25 @@ def _check_keys(schema: type, data: Any, prefix: str = "") -> None:
         if dataclasses.is_dataclass(sub):
             _check_keys(sub, value, name + ".")
         elif sub is bool:
-            if not isinstance(value, bool):
-                raise ConfigError(f"{name}: expected true or false, got {value!r}")
+            expect_bool(value, name)
         elif sub is int:
-            if isinstance(value, bool) or not isinstance(value, int):
-                raise ConfigError(f"{name}: expected an integer, got {value!r}")
+            expect_integer(value, name)
         elif sub is float:
-            if isinstance(value, bool) or not isinstance(value, int | float | str):
-                raise ConfigError(f"{name}: expected a number, got {value!r}")
-            if isinstance(value, str):  # YAML 1.1 reads 1e6 as text; yaml_load_typed accepts it
-                try:
-                    float(value)
-                except ValueError:
-                    raise ConfigError(f"{name}: expected a number, got {value!r}") from None
+            expect_number(value, name)  # not a bool; numeric text (YAML 1.1's 1e6) is one
         elif sub is str and not isinstance(value, str):
             raise ConfigError(f"{name}: expected a string, got {value!r}")
-
-
-def _check_unique_keys(node: Any, source: str, prefix: str = "") -> None:
-    """Raises ConfigError for a key written twice in one mapping (YAML would silently keep the
-    last one)."""
-    if isinstance(node, yaml.MappingNode):
-        seen = set()
-        for key_node, value_node in node.value:
-            key = key_node.value
-            if key in seen:
-                raise ConfigError(f"{source}: {prefix}{key}: the key is given twice")
-            seen.add(key)
-            _check_unique_keys(value_node, source, f"{prefix}{key}.")
-    elif isinstance(node, yaml.SequenceNode):
-        for item in node.value:
-            _check_unique_keys(item, source, prefix)
 
 
 def _merge_yaml(text: str, base: Scenario, *, source: str, child_name: str | None = None,
                 check: bool = True) -> Scenario:
     """`base` with the fields of a YAML text (or of its `child_name` entry) loaded over it by
     `yaml_load_typed`; key and type errors name the dotted field.  Validated when `check`."""
-    try:
-        _check_unique_keys(yaml.compose(text, Loader=yaml.SafeLoader), source)
-        document = yaml_load_data(text)
-    except yaml.YAMLError as err:
-        where = getattr(err, "problem_mark", None)
-        line = f" (line {where.line + 1}, column {where.column + 1})" if where else ""
-        problem = getattr(err, "problem", None) or " ".join(str(err).split())
-        raise ConfigError(f"{source}: not valid YAML{line}: {problem}") from err
+    # The one bounded loader (sizes, depth, aliases, duplicate keys); yaml_load_typed reads the
+    # text again only once it is known to be small.
+    document = load_yaml(text, source=source)
+    if isinstance(document, dict):  # root keys "_..." are anchors and templates (as in Drake)
+        document = {k: v for k, v in document.items()
+                    if not (isinstance(k, str) and k.startswith("_"))}
     if document is None:
         document, text = {}, "{}"
     if child_name is not None:
@@ -469,7 +446,7 @@ SCENARIOS_FILE = Path(__file__).resolve().parent / "scenarios.yaml"
 def scenario_names() -> tuple[str, ...]:
     """Every named scenario of the shipped ``scenarios.yaml`` (the paper's cases and the soft
     pad of its experiment)."""
-    return tuple(yaml_load_data(SCENARIOS_FILE.read_text(encoding="utf-8")))
+    return tuple(load_yaml(SCENARIOS_FILE.read_text(encoding="utf-8"), source="scenario"))
 
 
 # The paper's two cases (Sec. V A, B); the other entries (e.g. "compliant_soft_pad") vary them.
@@ -492,10 +469,7 @@ def load_scenario(name: str = "compliant", *, filename: str | Path | None = None
             range, naming the dotted field and the allowed range.
     """
     path = Path(filename) if filename is not None else SCENARIOS_FILE
-    try:
-        file_text = path.read_text(encoding="utf-8")
-    except OSError as err:
-        raise ConfigError(f"scenario: cannot read {path}: {err.strerror}") from err
+    file_text = read_yaml_text(path, source="scenario")
     source = "scenario" if filename is None else str(path)
     scenario = _merge_yaml(file_text, Scenario(), source=source, child_name=name, check=False)
     if text is not None:
@@ -532,13 +506,7 @@ def config_from_yaml_text(text: str, *, base: Scenario | None = None) -> Scenari
 
 def read_config_text(path: str | Path) -> str:
     """The text of a YAML config file; ConfigError when it cannot be read as text."""
-    path = Path(path)
-    try:
-        return path.read_text(encoding="utf-8")
-    except OSError as err:
-        raise ConfigError(f"config: cannot read {path}: {err.strerror}") from err
-    except UnicodeDecodeError as err:
-        raise ConfigError(f"config: {path} is not a UTF-8 text file ({err.reason})") from err
+    return read_yaml_text(path, source="config")
 
 
 def load_config(path: str | Path, *, base: Scenario | None = None) -> Scenario:

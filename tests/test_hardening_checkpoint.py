@@ -83,8 +83,8 @@ def _set_param(record: int, value: Any):
     # ... edited consistently in both places: the content hash catches it.
     (_set(2, "reward", 0.999, in_state=True), "sha256: the content hash does not match"),
     # Malformed values, each named by record and field even with a recomputed hash.
-    (_set(1, "reward", math.nan, in_state=True, rehash=True), r"record 1\.reward: must be a "
-     "finite number >= 0"),
+    # A NaN: not strict JSON, refused when the file is read.
+    (_set(1, "reward", math.nan, in_state=True, rehash=True), "NaN is not strict JSON"),
     (_set(1, "reward", -0.5, in_state=True, rehash=True), r"record 1\.reward"),
     (_set(1, "reward", "high", rehash=True), r"record 1\.reward"),
     (_set_param(3, 4.2), r"record 3\.params\.x: 4\.2 is outside the policy box"),

@@ -14,7 +14,12 @@ from drake_hopleg.cli.options import (
     add_scenario_arguments,
     scenario_with_reflex_from_args,
 )
-from drake_hopleg.results import atomic_save_npz, atomic_savefig, atomic_write_text
+from drake_hopleg.results import (
+    atomic_save_npz,
+    atomic_savefig,
+    atomic_write_json,
+    atomic_write_text,
+)
 from drake_hopleg.scenario import ConfigError, Scenario, config_to_yaml
 
 
@@ -119,11 +124,9 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     write_series(result.series, out)
     atomic_write_text(out / "config.yaml", config_to_yaml(config))
-    import json
-
     record = metrics_record(result.series, result.metrics)
     record["safety"] = verdict.as_dict()
-    atomic_write_text(out / "metrics.json", json.dumps(record, indent=2) + "\n")
+    atomic_write_json(out / "metrics.json", record)  # strict JSON: a NaN metric is null
     if not args.no_plot:
         import matplotlib
 

@@ -31,7 +31,7 @@ from drake_hopleg.envelope.point import (
     sweep_base_config,
 )
 from drake_hopleg.learning.parallel import StalledError, finished_batches, shutdown_now
-from drake_hopleg.results import atomic_write_json, json_clean
+from drake_hopleg.results import atomic_write_json, canonical_json, json_clean
 from drake_hopleg.scenario import Scenario, config_to_yaml, validate
 
 __all__ = ["POINT_FORMAT", "POINT_TIMEOUT_S", "SweepCacheError", "SweepError", "SweepResult",
@@ -81,8 +81,7 @@ def _point_path(out_dir: Path, point: GridPoint) -> Path:
 
 def point_digest(record: Mapping[str, Any]) -> str:
     """The sha256 of the canonical JSON of a point record (all but its "sha256")."""
-    text = json.dumps({key: record.get(key) for key in _POINT_KEYS}, sort_keys=True,
-                      separators=(",", ":"), ensure_ascii=True)
+    text = canonical_json({key: record.get(key) for key in _POINT_KEYS})
     return hashlib.sha256(text.encode("ascii")).hexdigest()
 
 
@@ -159,9 +158,9 @@ def _load_point(path: Path, point: GridPoint, settings: SweepSettings,
 
 def _make_record(point: GridPoint, settings_record: Mapping[str, Any],
                  result: Mapping[str, Any]) -> dict[str, Any]:
-    record = json.loads(json.dumps({
+    record = json_clean({
         "format": POINT_FORMAT, "point": point.as_dict(), "settings": settings_record,
-        "result": dict(result)}))
+        "result": dict(result)})
     record["sha256"] = point_digest(record)
     return record
 

@@ -35,6 +35,7 @@ from drake_hopleg.learning.policy import Parameter, PolicySpace
 from drake_hopleg.learning.runner import LearningResult
 from drake_hopleg.results import atomic_write_text, yaml_float
 from drake_hopleg.scenario import ConfigError, Scenario
+from drake_hopleg.yaml_loader import expect_finite, load_yaml, read_yaml_text
 
 # The reflex box searched by every learner on the leg: onset t1 [s since release], duration
 # t2 - t1 [s] and height theta_r [rad].  Searching (t1, duration) instead of (t1, t2) makes every
@@ -134,26 +135,40 @@ class Reflex:
     @classmethod
     def read(cls, path: str | Path, *, field: str = "--reflex-file") -> Reflex:
         """Reads a reflex file: ``reflex: {t1, t2, theta_r}`` (the format of `write`), or the
-        three keys at the top level."""
-        import yaml
+        three keys at the top level (``duration`` may stand for t2 - t1).
 
+        The file goes through the project's one YAML loader (`drake_hopleg.yaml_loader`: its
+        bounds and duplicate-key rule) and its type rules: each value a finite number (a bool
+        is not one), no other key.
+
+        Raises:
+            ConfigError: naming the file and the key.
+        """
         path = Path(path)
-        try:
-            data = yaml.safe_load(path.read_text(encoding="utf-8"))
-        except OSError as err:
-            raise ConfigError(f"{field}: cannot read {path}: {err.strerror}") from err
-        except (yaml.YAMLError, UnicodeDecodeError) as err:
-            raise ConfigError(f"{field}: {path} is not a YAML text file: {err}") from err
+        source = f"{field} {path}"
+        data = load_yaml(read_yaml_text(path, source=field), source=source)
         if isinstance(data, dict) and isinstance(data.get("reflex"), dict):
-            data = data["reflex"]
+            extra = sorted(map(str, set(data) - {"reflex"}))
+            if extra:
+                raise ConfigError(f"{source}: unknown keys {extra} beside 'reflex:'")
+            data, prefix = data["reflex"], "reflex."
+        else:
+            prefix = ""
         if not isinstance(data, dict) or not {"t1", "theta_r"} <= set(data) or not (
                 {"t2", "duration"} & set(data)):
-            raise ConfigError(f"{field}: {path} has no t1, t2, theta_r (at the top level or "
-                              "under 'reflex:')")
+            raise ConfigError(f"{source}: has no t1, t2, theta_r (at the top level or under "
+                              "'reflex:')")
+        allowed = ("t1", "t2", "duration", "theta_r")
+        extra = sorted(str(key) for key in data if key not in allowed)
+        if extra or {"t2", "duration"} <= set(data):
+            raise ConfigError(f"{source}: {prefix}{(extra or ['duration'])[0]}: not a key of a "
+                              "reflex; allowed: t1, then t2 or duration, theta_r")
+        values = {key: expect_finite(value, f"{source}: {prefix}{key}")
+                  for key, value in data.items()}
         try:
-            return cls.from_params(data)
+            return cls.from_params(values)
         except ConfigError as err:
-            raise ConfigError(f"{field}: {path}: {err}") from err
+            raise ConfigError(f"{source}: {err}") from err
 
     def yaml_text(self, *, reward: float | None = None, trial: int | None = None,
                   source: str = "drake_hopleg") -> str:

@@ -20,7 +20,6 @@ record and the field, before any trial runs; the file is only ever read.
 from __future__ import annotations
 
 import hashlib
-import json
 import math
 import os
 from collections.abc import Mapping, Sequence
@@ -28,7 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from drake_hopleg.learning.policy import PolicySpace
-from drake_hopleg.results import atomic_write_text
+from drake_hopleg.results import atomic_write_text, canonical_json, read_json
 
 __all__ = [
     "CHECKPOINT_FORMAT",
@@ -52,7 +51,7 @@ class CheckpointError(ValueError):
 
 
 def _canonical(obj: Any) -> str:
-    return json.dumps(obj, sort_keys=True, separators=(",", ":"), ensure_ascii=True)
+    return canonical_json(obj)  # strict: a non-finite number is written (and hashed) as null
 
 
 def checkpoint_digest(data: Mapping[str, Any]) -> str:
@@ -213,12 +212,11 @@ def load_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
     path = Path(path)
     checker = _Checker(path)
     try:
-        text = path.read_text(encoding="utf-8")
-        data = json.loads(text)
+        data = read_json(path)  # strict: a bare NaN or Infinity is refused
     except (OSError, UnicodeDecodeError) as error:
         raise CheckpointError(f"checkpoint {path} cannot be read: "
                               f"{getattr(error, 'strerror', None) or error}") from error
-    except (json.JSONDecodeError, RecursionError) as error:
+    except (ValueError, RecursionError) as error:
         raise CheckpointError(f"checkpoint {path} is corrupt (not valid JSON: {error})") \
             from error
     if not isinstance(data, dict) or data.get("format") != CHECKPOINT_FORMAT:

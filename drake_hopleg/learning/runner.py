@@ -231,8 +231,12 @@ class _Evaluator:
 
 
 def _scalar(key: str, value: Any) -> bool | int | float | str | None:
+    """A metric as stored in a record: a scalar, with NaN and infinities as None (strict JSON,
+    so that a record read back from the checkpoint equals the one computed)."""
     if isinstance(value, np.generic):
         value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
     if value is None or isinstance(value, bool | int | float | str):
         return value
     raise TypeError(

@@ -32,9 +32,9 @@ from typing import Any
 
 import numpy as np
 import scipy.stats
-import yaml
 
 from drake_hopleg.scenario import ConfigError, Scenario, validate
+from drake_hopleg.yaml_loader import expect_number, load_yaml, read_yaml_text
 
 DISTRIBUTIONS = ("uniform", "loguniform", "normal")
 
@@ -276,36 +276,6 @@ def _get(scenario: Scenario, dotted: str) -> Any:
     return getattr(getattr(scenario, group), name)
 
 
-class _UniqueKeyLoader(yaml.SafeLoader):
-    """A SafeLoader that rejects a key written twice in one mapping."""
-
-
-def _construct_mapping(loader, node, deep=False):
-    seen = set()
-    for key_node, _ in node.value:
-        key = loader.construct_object(key_node, deep=deep)
-        if key in seen:
-            raise ConfigError(f"uncertainty: {key}: the key is given twice (line "
-                              f"{key_node.start_mark.line + 1})")
-        seen.add(key)
-    return yaml.SafeLoader.construct_mapping(loader, node, deep=deep)
-
-
-_UniqueKeyLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG,
-                                 _construct_mapping)
-
-
-def _number(value: Any, where: str) -> float:
-    if isinstance(value, str):  # YAML 1.1 reads 1e4 (no dot) as text
-        try:
-            return float(value)
-        except ValueError:
-            pass
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise ConfigError(f"{where}: expected a number, got {value!r}")
-    return float(value)
-
-
 def _parameter(name: Any, entry: Any) -> UncertainParameter:
     if not isinstance(name, str):
         raise ConfigError(f"uncertainty: {name!r}: a parameter is named by its dotted field")
@@ -319,15 +289,15 @@ def _parameter(name: Any, entry: Any) -> UncertainParameter:
             raise ConfigError(f"{name}.{key}: missing (each parameter needs "
                               "distribution, lo, hi and source)")
     return UncertainParameter(
-        field=name, distribution=entry["distribution"], lo=_number(entry["lo"], f"{name}.lo"),
-        hi=_number(entry["hi"], f"{name}.hi"), relative=entry.get("relative", False),
+        field=name, distribution=entry["distribution"], lo=expect_number(entry["lo"], f"{name}.lo"),
+        hi=expect_number(entry["hi"], f"{name}.hi"), relative=entry.get("relative", False),
         source=entry["source"])
 
 
 def uncertainty_names(*, filename: str | Path | None = None) -> tuple[str, ...]:
     """The named models of an uncertainty file (default: the shipped ``uncertainty.yaml``)."""
     path = Path(filename) if filename is not None else UNCERTAINTY_FILE
-    document = yaml.load(path.read_text(encoding="utf-8"), Loader=_UniqueKeyLoader)
+    document = load_yaml(read_yaml_text(path, source="uncertainty"), source="uncertainty")
     return tuple(document or ())
 
 
@@ -346,17 +316,8 @@ def load_uncertainty(name: str = "default", *, filename: str | Path | None = Non
     """
     if text is None:
         path = Path(filename) if filename is not None else UNCERTAINTY_FILE
-        try:
-            text = path.read_text(encoding="utf-8")
-        except OSError as err:
-            raise ConfigError(f"uncertainty: cannot read {path}: {err.strerror}") from err
-    try:
-        document = yaml.load(text, Loader=_UniqueKeyLoader)
-    except yaml.YAMLError as err:
-        mark = getattr(err, "problem_mark", None)
-        line = f" (line {mark.line + 1})" if mark else ""
-        raise ConfigError(f"uncertainty: not valid YAML{line}: "
-                          f"{getattr(err, 'problem', None) or err}") from err
+        text = read_yaml_text(path, source="uncertainty")
+    document = load_yaml(text, source="uncertainty")  # the one bounded loader
     if not isinstance(document, dict) or name not in document:
         names = ", ".join(map(str, document)) if isinstance(document, dict) else ""
         raise ConfigError(f"uncertainty: no model named {name!r}; allowed: {names}")
