@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+import http.server
 import math
 import os
+import socket
+import threading
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -32,3 +36,45 @@ def synthetic_metrics(peak: float, impact: float = 0.203) -> DropMetrics:
                        foot_slip=0.0, max_penetration=0.001, knee_at_limit=False,
                        other_contact=False, reward=math.exp(-1e-3 * peak), failed=False,
                        reason="")
+
+
+def one_line(err: str, prefix: str) -> str:
+    """The one line of `err` (Drake's own warnings aside), which starts with `prefix`; no
+    traceback."""
+    lines = [line for line in err.strip().splitlines()
+             if line.strip() and not line.startswith("WARNING:drake:")]  # Drake's own notes
+    assert len(lines) == 1, err
+    assert lines[0].startswith(prefix) and "Traceback" not in err
+    return lines[0]
+
+
+def listener(reply: bytes | None) -> int:
+    """A TCP listener on 127.0.0.1 that never answers (reply None) or sends `reply`."""
+    server = socket.socket()
+    server.bind(("127.0.0.1", 0))
+    server.listen(8)
+    held = []
+
+    def serve() -> None:
+        while True:
+            try:
+                conn, _ = server.accept()
+            except OSError:
+                return
+            held.append(conn)
+            if reply is not None:
+                conn.sendall(reply)
+
+    threading.Thread(target=serve, daemon=True).start()
+    return server.getsockname()[1]
+
+
+def http_server() -> int:
+    """An HTTP server on 127.0.0.1 (answers 501/400 to anything else); returns its port."""
+    class Quiet(http.server.BaseHTTPRequestHandler):
+        def log_message(self, *args: Any) -> None:
+            pass
+
+    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), Quiet)
+    threading.Thread(target=server.serve_forever, daemon=True).start()
+    return server.server_address[1]

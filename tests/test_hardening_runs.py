@@ -4,11 +4,9 @@ stale temporaries cleaned up, bad folders and flags refused before any work."""
 
 from __future__ import annotations
 
-import http.server
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
 import threading
@@ -20,6 +18,9 @@ from typing import Any
 
 import pytest
 from filelock import FileLock
+from hopleg_test_support import http_server as _http_server
+from hopleg_test_support import listener as _listener
+from hopleg_test_support import one_line as _one_line
 
 from drake_hopleg.cli.learn import main as learn_main
 from drake_hopleg.cli.sweep import main as sweep_main
@@ -32,46 +33,7 @@ SPACE = C1.space()
 LEARN = ["--case", "rigid", "--quiet", "--trials", "4", "--batch", "2"]
 
 
-def _one_line(err: str, prefix: str) -> str:
-    lines = [line for line in err.strip().splitlines()
-             if line.strip() and not line.startswith("WARNING:drake:")]  # Drake's own notes
-    assert len(lines) == 1, err
-    assert lines[0].startswith(prefix) and "Traceback" not in err
-    return lines[0]
-
-
 # --- a --scheduler that is not a Dask scheduler -------------------------------------------------
-
-
-def _listener(reply: bytes | None) -> int:
-    """A TCP listener on 127.0.0.1 that never answers (reply None) or sends `reply`."""
-    server = socket.socket()
-    server.bind(("127.0.0.1", 0))
-    server.listen(8)
-    held = []
-
-    def serve() -> None:
-        while True:
-            try:
-                conn, _ = server.accept()
-            except OSError:
-                return
-            held.append(conn)
-            if reply is not None:
-                conn.sendall(reply)
-
-    threading.Thread(target=serve, daemon=True).start()
-    return server.getsockname()[1]
-
-
-def _http_server() -> int:
-    class Quiet(http.server.BaseHTTPRequestHandler):
-        def log_message(self, *args: Any) -> None:
-            pass
-
-    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), Quiet)
-    threading.Thread(target=server.serve_forever, daemon=True).start()
-    return server.server_address[1]
 
 
 @pytest.mark.parametrize("peer", ["silent", "garbage", "http"])
@@ -187,7 +149,7 @@ def test_a_second_run_into_a_locked_folder_fails_at_once(tmp_path, capsys):
         assert sweep_main(["--quick", "--workers", "1", "--no-progress", "--out",
                            str(out)]) == 2
         assert "another run is using this folder" in _one_line(capsys.readouterr().err,
-                                                               "hopleg sweep: --out")
+                                                               "hopleg sweep: error: --out")
         assert time.monotonic() - start < 20.0
     assert not (out / "checkpoint.json").exists() and not (out / "points").exists()
 
@@ -246,7 +208,7 @@ def test_learn_refuses_a_bad_out_before_any_work(tmp_path, capsys, make_out, mat
 def test_sweep_refuses_a_bad_out_before_any_work(tmp_path, capsys, make_out, match):
     out = make_out(tmp_path)
     assert sweep_main(["--quick", "--workers", "1", "--no-progress", "--out", str(out)]) == 2
-    assert match in _one_line(capsys.readouterr().err, "hopleg sweep: --out")
+    assert match in _one_line(capsys.readouterr().err, "hopleg sweep: error: --out")
 
 
 def test_resume_without_a_checkpoint_says_how_to_start(tmp_path, capsys):
@@ -375,7 +337,6 @@ def test_ctrl_c_exits_130_with_one_line_and_the_run_resumes(tmp_path):
 
 
 def test_finished_batches_yields_what_finishes_and_names_what_stalled():
-    import threading
     from concurrent.futures import ThreadPoolExecutor
 
     from drake_hopleg.learning.parallel import StalledError, finished_batches

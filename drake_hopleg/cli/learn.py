@@ -40,7 +40,12 @@ from typing import Any
 
 import numpy as np
 
-from drake_hopleg.cli.options import add_scenario_arguments, scenario_from_args
+from drake_hopleg.cli.options import (
+    add_scenario_arguments,
+    check_parallel_flags,
+    run_reporting_errors,
+    scenario_from_args,
+)
 from drake_hopleg.landing.learn import leg_optimizer
 from drake_hopleg.landing.objective import LEG_RLPF_BETA, LEG_RLPF_WEIGHTING
 from drake_hopleg.landing.recheck import RECHECK_FIDELITY, RECHECK_TOP
@@ -227,17 +232,12 @@ def _checked(args: argparse.Namespace) -> tuple[Any, PolicySpace, Any, int]:
         raise UsageError(
             f"unknown --optimizer {args.optimizer!r}; choose one of {', '.join(OPTIMIZERS)}"
         )
-    if args.workers is not None and args.workers < 1:
-        raise UsageError(f"--workers must be an integer >= 1, got {args.workers}")
-    if args.workers is not None and args.scheduler not in (None, "local"):
-        raise UsageError(
-            f"--workers cannot be combined with --scheduler {args.scheduler} (the remote "
-            "cluster decides its workers; --workers goes with no scheduler or 'local')"
-        )
-    for flag, value in (("--trial-timeout", args.trial_timeout),
-                        ("--no-worker-timeout", args.no_worker_timeout)):
-        if not (math.isfinite(value) and value > 0):
-            raise UsageError(f"{flag} must be a finite number of seconds > 0, got {value}")
+    try:
+        check_parallel_flags(args.workers, args.scheduler,
+                             {"--trial-timeout": args.trial_timeout,
+                              "--no-worker-timeout": args.no_worker_timeout})
+    except ValueError as error:
+        raise UsageError(str(error)) from error
     if args.seed < 0:
         raise UsageError(f"--seed must be >= 0, got {args.seed}")
     if args.recheck < 0:
@@ -301,7 +301,7 @@ def _checked(args: argparse.Namespace) -> tuple[Any, PolicySpace, Any, int]:
         )
     if args.resume:
         try:
-            stored = load_checkpoint(checkpoint)
+            stored = load_checkpoint(checkpoint, reward_of=objective.reward_of)
         except ValueError as error:
             raise UsageError(str(error)) from error
         if budget is None:
@@ -457,11 +457,8 @@ def _saved(out: Path) -> str:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    try:
-        return _main(args)
-    except KeyboardInterrupt:
-        print(f"\nhopleg learn: interrupted; {_saved(args.out)}", file=sys.stderr)
-        return 130
+    return run_reporting_errors("hopleg learn", lambda: _main(args),
+                                saved=lambda: _saved(args.out))
 
 
 def _main(args: argparse.Namespace) -> int:

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import math
+import sys
+from collections.abc import Callable, Mapping
 from concurrent.futures import Executor
 from pathlib import Path
 from typing import Any
@@ -9,7 +12,7 @@ from typing import Any
 from drake_hopleg.landing.learn import PAPER_TRIALS
 from drake_hopleg.landing.objective import LEG_RLPF_WEIGHTING
 from drake_hopleg.landing.reflex import Reflex
-from drake_hopleg.learning.parallel import make_executor
+from drake_hopleg.learning.parallel import ClusterError, StalledError, make_executor
 from drake_hopleg.scenario import Scenario, load_scenario, scenario_names
 
 
@@ -122,3 +125,61 @@ def scenario_with_reflex_from_args(args: Any, *, prog: str) -> Scenario:
         print(f"{prog}: the reflex is inactive (theta_r = 0 or t2 = t1): no reflex",
               file=sys.stderr)
     return validate(reflex.applied_to(config))
+
+
+def check_parallel_flags(workers: int | None, scheduler: str | None,
+                         timeouts: Mapping[str, float] | None = None) -> None:
+    """The checks of --workers, --scheduler and the timeouts of every command that runs on
+    workers (learn, sweep, robust), before any work; the scheduler's reachability is
+    `learning.parallel.check_scheduler`.
+
+    Args:
+        workers: --workers (None: the command's default).
+        scheduler: --scheduler (None, "local" or an address).
+        timeouts: {flag: seconds} of the command's timeout options.
+
+    Raises:
+        ValueError: naming the flag and what it allows.
+    """
+    if workers is not None and (isinstance(workers, bool) or workers < 1):
+        raise ValueError(f"--workers must be an integer >= 1, got {workers}")
+    if workers is not None and scheduler not in (None, "local"):
+        raise ValueError(f"--workers cannot be combined with --scheduler {scheduler} (the "
+                         "remote cluster decides its workers; --workers goes with no "
+                         "scheduler or 'local')")
+    if scheduler is not None and scheduler != "local" and "://" not in scheduler:
+        raise ValueError(f"--scheduler must be 'local' or an address like tcp://host:8786, "
+                         f"got {scheduler!r}")
+    for flag, value in (timeouts or {}).items():
+        if not (math.isfinite(value) and value > 0):
+            raise ValueError(f"{flag} must be a finite number of seconds > 0, got {value}")
+
+
+def run_reporting_errors(prog: str, body: Callable[[], int], *,
+                         saved: Callable[[], str] = lambda: "",
+                         usage: tuple[type[BaseException], ...] = ()) -> int:
+    """Runs a command's `body` and turns what ends it early into one line on stderr and an
+    exit code, as every long command does (learn, sweep, robust, explore, reproduce):
+
+    - bad input, an unusable --out or a scheduler that is not one (ValueError, e.g.
+      ConfigError or OutputFolderError; ConnectionError; the command's own `usage` errors):
+      exit 2;
+    - a cluster without workers or a run where nothing finishes for too long (ClusterError,
+      StalledError): exit 1, with `saved()` (what is kept and how to go on);
+    - Ctrl+C: exit 130, with `saved()`.
+    """
+    def hint() -> str:
+        text = saved()
+        return f"; {text}" if text else ""
+
+    try:
+        return body()
+    except KeyboardInterrupt:
+        print(f"\n{prog}: interrupted{hint()}", file=sys.stderr)
+        return 130
+    except (ClusterError, StalledError) as error:
+        print(f"{prog}: error: {error}{hint()}", file=sys.stderr)
+        return 1
+    except (ValueError, ConnectionError, *usage) as error:
+        print(f"{prog}: error: {error}", file=sys.stderr)
+        return 2

@@ -18,6 +18,8 @@ import sys
 import time
 from pathlib import Path
 
+from drake_hopleg.cli.options import check_parallel_flags, run_reporting_errors
+
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="hopleg robust", description=__doc__,
@@ -39,22 +41,38 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+OUTPUT_FILES = ("summary.md", "robust.json", "reflexes.csv", "heldout.csv", "envelope.csv",
+                "robust_heldout.png", "robust_heldout.svg", "scaling.csv")
+
+
 def main(argv: list[str] | None = None) -> int:
+    """`hopleg robust`: every option, the scheduler and --out are checked (and --out locked)
+    before any work; a bad one is one line and exit 2, Ctrl+C one line and exit 130."""
     args = build_parser().parse_args(argv)
+    return run_reporting_errors(
+        "hopleg robust", lambda: _run(args),
+        saved=lambda: f"the finished work is stored in {args.out}: rerun the same command to "
+                      "continue")
+
+
+def _run(args: argparse.Namespace) -> int:
+    from drake_hopleg.learning.parallel import check_scheduler
+    from drake_hopleg.results import locked_folder, prepare_output_folder
+
     if args.seed < 0:
-        print(f"hopleg robust: --seed must be >= 0, got {args.seed}", file=sys.stderr)
-        return 2
-    if args.workers is not None and args.workers < 1:
-        print(f"hopleg robust: --workers must be >= 1, got {args.workers}", file=sys.stderr)
-        return 2
+        raise ValueError(f"--seed must be >= 0, got {args.seed}")
+    check_parallel_flags(args.workers, args.scheduler)
+    check_scheduler(args.scheduler)  # a silent or non-Dask peer: refused before --out exists
+    prepare_output_folder(args.out, files=OUTPUT_FILES)
     from drake_hopleg.robust.stage import run_robust_study
 
     start = time.perf_counter()
-    results = run_robust_study(args.out, quick=args.quick, seed=args.seed,
-                               workers=args.workers, scheduler=args.scheduler,
-                               progress=not args.no_progress,
-                               sensitivity=not args.skip_sensitivity,
-                               measure_throughput=args.measure_scaling)
+    with locked_folder(args.out):
+        results = run_robust_study(args.out, quick=args.quick, seed=args.seed,
+                                   workers=args.workers, scheduler=args.scheduler,
+                                   progress=not args.no_progress,
+                                   sensitivity=not args.skip_sensitivity,
+                                   measure_throughput=args.measure_scaling)
     print((args.out / "summary.md").read_text(encoding="utf-8"))
     print(f"wrote {args.out} ({results['simulations']} drops; "
           f"{time.perf_counter() - start:.0f} s)")

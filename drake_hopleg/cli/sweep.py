@@ -26,6 +26,7 @@ from concurrent.futures import Executor
 from pathlib import Path
 from typing import Any
 
+from drake_hopleg.cli.options import check_parallel_flags, run_reporting_errors
 from drake_hopleg.envelope import (
     DEFAULT_IMPEDANCES,
     DEFAULT_KH,
@@ -47,7 +48,7 @@ from drake_hopleg.envelope import (
 )
 from drake_hopleg.envelope.sweep import POINT_TIMEOUT_S
 from drake_hopleg.learning import make_executor
-from drake_hopleg.learning.parallel import NO_WORKER_TIMEOUT_S, ClusterError, shutdown_now
+from drake_hopleg.learning.parallel import NO_WORKER_TIMEOUT_S, shutdown_now
 from drake_hopleg.results import (
     OutputFolderError,
     format_table,
@@ -55,7 +56,7 @@ from drake_hopleg.results import (
     prepare_output_folder,
     write_table_csv,
 )
-from drake_hopleg.scenario import FIDELITIES, ConfigError
+from drake_hopleg.scenario import FIDELITIES
 
 __all__ = ["add_sweep_arguments", "main", "run_from_args", "sweep_executor", "sweep_from_args"]
 
@@ -190,19 +191,9 @@ def _flagged(error: ValueError, flags: dict[str, str]) -> ValueError:
 
 
 def _check_parallel_flags(args: argparse.Namespace) -> None:
-    import math
-
-    if args.workers is not None and args.workers < 1:
-        raise ValueError(f"--workers must be an integer >= 1, got {args.workers}")
-    if args.workers is not None and args.scheduler not in (None, "local"):
-        raise ValueError(f"--workers cannot be combined with --scheduler {args.scheduler} (the "
-                         "remote cluster decides its workers; --workers goes with no "
-                         "scheduler or 'local')")
-    for flag, value in (("--point-timeout", getattr(args, "point_timeout", POINT_TIMEOUT_S)),
-                        ("--no-worker-timeout",
-                         getattr(args, "no_worker_timeout", NO_WORKER_TIMEOUT_S))):
-        if not (math.isfinite(value) and value > 0):
-            raise ValueError(f"{flag} must be a finite number of seconds > 0, got {value}")
+    check_parallel_flags(args.workers, args.scheduler, {
+        "--point-timeout": getattr(args, "point_timeout", POINT_TIMEOUT_S),
+        "--no-worker-timeout": getattr(args, "no_worker_timeout", NO_WORKER_TIMEOUT_S)})
 
 
 def sweep_executor(args: argparse.Namespace, *, points: int | None = None) -> Executor | None:
@@ -259,19 +250,14 @@ def main(argv: list[str] | None = None) -> int:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     add_sweep_arguments(parser)
     args = parser.parse_args(argv)
-    try:
-        result = run_from_args(args)
-    except (ValueError, ConfigError, SweepCacheError, SweepError, ConnectionError) as error:
-        print(f"hopleg sweep: {error}", file=sys.stderr)
-        return 2
-    except ClusterError as error:
-        print(f"hopleg sweep: {error}; the finished points are stored in {args.out}/points: "
-              "rerun the same command to continue", file=sys.stderr)
-        return 1
-    except KeyboardInterrupt:
-        print(f"\nhopleg sweep: interrupted; the finished points are stored in {args.out}/points:"
-              " rerun the same command to continue", file=sys.stderr)
-        return 130
+    return run_reporting_errors(
+        "hopleg sweep", lambda: _sweep(args), usage=(SweepCacheError, SweepError),
+        saved=lambda: f"the finished points are stored in {args.out}/points: rerun the same "
+                      "command to continue")
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    result = run_from_args(args)
     rows = envelope_table(result.records)
     write_table_csv(args.out / "envelope.csv", rows, TABLE_COLUMNS)
     layers = layer_table(rows)

@@ -94,9 +94,15 @@ REWARD_RULES = (PAPER_REWARD, DRIVE_PROTECTING)
 def drive_protecting_reward(verdict: SafetyVerdict, *, scale: float) -> float:
     """The drive-protecting reward of one landing (module doc): exp(-c tau*) inside all three
     limits, else exp(-c tau_limit) exp(-violation); `scale` = c [1/(N m)]."""
-    if verdict.safe:
-        return math.exp(-scale * verdict.peak_link_torque)
-    return math.exp(-scale * verdict.link_torque_limit) * math.exp(-verdict.violation)
+    return _drive_reward(verdict.safe, verdict.peak_link_torque, verdict.link_torque_limit,
+                         verdict.violation, scale)
+
+
+def _drive_reward(safe: bool, tau: float, tau_limit: float, violation: float,
+                  scale: float) -> float:
+    if safe:
+        return math.exp(-scale * tau)
+    return math.exp(-scale * tau_limit) * math.exp(-violation)
 
 
 # RLPF's weights on the leg.  The rewards exp(-0.001 tau*) of this leg lie in about 0.6-0.9, so
@@ -172,6 +178,30 @@ class DropObjective:
         rule = "" if self.reward_rule == PAPER_REWARD else f"reward_rule={self.reward_rule!r}, "
         return (f"DropObjective(case={self.case!r}, fidelity={self.fidelity!r}, {rule}"
                 f"config_sha256={self.config_digest})")
+
+    @property
+    def checkpoint_identity(self) -> str:
+        """What the trials depend on, for learning checkpoints: the repr without the `case`
+        label, so a run resumes with the same configuration under another name (another
+        --config file name) and never with another content."""
+        rule = "" if self.reward_rule == PAPER_REWARD else f"reward_rule={self.reward_rule!r}, "
+        return (f"DropObjective(fidelity={self.fidelity!r}, {rule}"
+                f"config_sha256={self.config_digest})")
+
+    def reward_of(self, metrics: Mapping[str, Any]) -> float:
+        """The reward of a landing from the metrics of its trial record (`__call__`'s), by
+        this objective's reward rule: a checkpoint re-derives every stored reward with it.
+
+        Raises:
+            KeyError, TypeError: the metrics lack what the rule needs.
+        """
+        config = self.trial_config()
+        scale = config.reward.scale
+        tau = float(metrics["tau_max"])
+        if self.reward_rule == DRIVE_PROTECTING:
+            return _drive_reward(bool(metrics["safe"]), tau, config.safety.link_torque_limit,
+                                 float(metrics["violation"]), scale)
+        return math.exp(-scale * tau)
 
     def config(self) -> Scenario:
         """The parsed configuration (cached per process; do not modify it)."""

@@ -11,10 +11,12 @@ A checkpoint is one JSON object:
 Nothing in a checkpoint is trusted.  `load_checkpoint` checks every record against the file's
 own settings (types, finite values, the trial and round counters, unit coordinates in [0, 1],
 physical parameters inside the policy box and equal to the map of their unit coordinates,
-rewards >= 0 and 0 for failed trials), the records against the optimizer's particles, and
-finally the content hash, which catches what the field checks cannot (an edited metric, or a
-reward changed consistently in both places).  A bad file raises `CheckpointError` naming the
-record and the field, before any trial runs; the file is only ever read.
+rewards >= 0 and 0 for failed trials), the records against the optimizer's particles and its
+ask counter, each reward against the reward of its recorded landing (the objective's own rule,
+when it has one: a reward edited consistently everywhere and re-hashed is refused), and finally
+the content hash, which catches what the field checks cannot (an edited metric).  A bad file
+raises `CheckpointError` naming the record and the field, before any trial runs; the file is
+only ever read.
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ from __future__ import annotations
 import hashlib
 import math
 import os
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -179,6 +181,33 @@ class _Checker:
                 for value in metrics.values()):
             raise self.fail(f"{where}.metrics", "must be an object of scalars")
 
+    def counters(self, state: Mapping[str, Any], records: list[dict[str, Any]]) -> None:
+        """The optimizer's ask counter: a run saves whole rounds, each asked and told, so it
+        equals the number of records."""
+        asked = state.get("n_asked")
+        if not _is_int(asked) or asked != len(records):
+            raise self.fail("optimizer_state.n_asked", f"must be {len(records)} (one ask per "
+                            f"record), got {_short(asked)}")
+
+    def rewards(self, records: list[dict[str, Any]],
+                reward_of: Callable[[Mapping[str, Any]], float | None]) -> None:
+        """Each valid record's reward against the reward of its recorded landing (`reward_of`
+        its metrics: the objective's own rule), so a reward edited consistently everywhere and
+        re-hashed is still refused."""
+        for index, record in enumerate(records):
+            if record["failed"]:
+                continue
+            try:
+                expected = reward_of(record["metrics"])
+            except (KeyError, TypeError, ValueError) as error:
+                raise self.fail(f"record {index}.metrics", f"cannot give the reward of the "
+                                f"landing ({error!r})") from error
+            if expected is None or not math.isclose(record["reward"], expected, rel_tol=1e-12,
+                                                    abs_tol=1e-15):
+                raise self.fail(f"record {index}.reward", f"{record['reward']!r} is not the "
+                                f"reward of its recorded landing ({expected!r} by the "
+                                "objective's reward rule from its metrics)")
+
     def particles(self, state: Any, records: list[dict[str, Any]]) -> None:
         try:
             particles = state["particles"]
@@ -199,8 +228,16 @@ class _Checker:
                                     f"{_short(told)}")
 
 
-def load_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
+def load_checkpoint(path: str | os.PathLike, *,
+                    reward_of: Callable[[Mapping[str, Any]], float | None] | None = None,
+                    ) -> dict[str, Any]:
     """Reads a checkpoint and validates all of it (module doc) before any work.
+
+    Args:
+        path: the checkpoint file.
+        reward_of: the objective's reward of a record's metrics (e.g.
+            `DropObjective.reward_of`), None when it has none: each valid record's reward
+            must equal it.
 
     Returns:
         The checkpoint's data (format, settings, optimizer_state, records, sha256).
@@ -243,6 +280,9 @@ def load_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
     for index, record in enumerate(records):
         checker.record(index, record, space, batch)
     checker.particles(data["optimizer_state"], records)
+    checker.counters(data["optimizer_state"], records)
+    if reward_of is not None:
+        checker.rewards(records, reward_of)
     if data["sha256"] != checkpoint_digest(data):
         raise checker.fail("sha256", "the content hash does not match the content (a value "
                            "was changed after the file was written)")

@@ -40,6 +40,7 @@ __all__ = [
     "ClusterError",
     "DaskExecutor",
     "StalledError",
+    "check_scheduler",
     "finished_batches",
     "make_executor",
     "replacement_pool",
@@ -228,11 +229,7 @@ def make_executor(
             f"workers={workers} cannot be combined with the remote scheduler {scheduler!r}: "
             "the remote cluster decides its workers"
         )
-    if "://" not in scheduler:
-        raise ValueError(
-            f"scheduler must be 'local' or an address like 'tcp://host:8786', got {scheduler!r}"
-        )
-    _handshake(scheduler, connect_timeout_s)
+    check_scheduler(scheduler, connect_timeout_s=connect_timeout_s)
     try:
         client = distributed.Client(scheduler, timeout=connect_timeout_s)
     except (OSError, TimeoutError) as error:
@@ -242,6 +239,26 @@ def make_executor(
         ) from error
     return _warm_dask(DaskExecutor(client, no_worker_timeout_s=no_worker_timeout_s),
                       initializer, initargs)
+
+
+def check_scheduler(scheduler: str | None, *,
+                    connect_timeout_s: float = CONNECT_TIMEOUT_S) -> None:
+    """Checks a --scheduler value before any work: None and "local" pass; an address must look
+    like "tcp://host:port" and answer Dask's identity handshake as a scheduler within
+    `connect_timeout_s` (`make_executor` checks the same, so a command may check first and
+    build its executors later).
+
+    Raises:
+        ValueError: not "local" and not an address.
+        ConnectionError: the address does not answer as a Dask scheduler in time.
+    """
+    if scheduler is None or scheduler == "local":
+        return
+    if not isinstance(scheduler, str) or "://" not in scheduler:
+        raise ValueError(
+            f"scheduler must be 'local' or an address like 'tcp://host:8786', got {scheduler!r}"
+        )
+    _handshake(scheduler, connect_timeout_s)
 
 
 def _handshake(address: str, timeout_s: float) -> None:

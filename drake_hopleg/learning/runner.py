@@ -300,8 +300,13 @@ def _make_record(
 
 
 def _objective_name(objective: Objective) -> str:
-    """Identifies the objective in the checkpoint: its own repr() if its class defines one
-    (e.g. `ProblemObjective('C1', ...)`), else the qualified name of the function or class."""
+    """Identifies the objective in the checkpoint: its `checkpoint_identity` (what its
+    results depend on, e.g. a configuration's content hash, not the name it was given), else
+    its own repr() if its class defines one (e.g. `ProblemObjective('C1', ...)`), else the
+    qualified name of the function or class."""
+    identity = getattr(objective, "checkpoint_identity", None)
+    if isinstance(identity, str):
+        return identity
     if not hasattr(objective, "__qualname__") and type(objective).__repr__ is not object.__repr__:
         return repr(objective)
     target = objective if hasattr(objective, "__qualname__") else type(objective)
@@ -412,7 +417,7 @@ def run_learning(
                 f"checkpoint {path} already exists; pass resume=True to continue it, or "
                 f"remove it to start a new run"
             )
-        checkpoint = load_checkpoint(path)
+        checkpoint = load_checkpoint(path, reward_of=getattr(objective, "reward_of", None))
         records = checkpoint["records"]
         check_resume_settings(path, checkpoint["settings"], settings, len(records))
         try:

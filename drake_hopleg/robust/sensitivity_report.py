@@ -6,6 +6,7 @@ be remade from ``summary.json`` without simulating (`write_outputs`).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -177,10 +178,24 @@ def summary_text(summary: Mapping[str, Any]) -> str:
                          f"the nominal height failed; {bad} non-finite outputs were set to the "
                          "worst finite one.")
         lines.append(f"- {section['trials']} trials (Morris and Sobol'), "
-                     f"{section['trials_computed']} computed in this run at "
-                     f"{section['trials_per_s']:.2f} trials/s ({section['drops']:.0f} drops).")
-    lines += ["", f"Total: {summary['trials_computed']} trials computed, "
-              f"{summary['trials_per_s']:.2f} trials/s over the designs, "
-              f"{summary['elapsed_s']:.0f} s wall time (workers: {summary['workers']}, "
-              f"scheduler: {summary['scheduler']})."]
+                     + _computed_text(section['trials'], section['trials_computed'],
+                                      section.get('trials_per_s'))
+                     + f" ({section['drops']:.0f} drops).")
+    total = sum(section["trials"] for section in summary["sections"])
+    lines += ["", "Total: " + _computed_text(total, summary["trials_computed"],
+                                             summary.get("trials_per_s"))
+              + f" over the designs, {summary['elapsed_s']:.0f} s wall time (workers: "
+              f"{summary['workers']}, scheduler: {summary['scheduler']})."]
     return "\n".join(lines) + "\n"
+
+
+def _computed_text(trials: int, computed: int, rate: float | None) -> str:
+    """What a (resumed) run computed now and what it loaded from before: "12 computed in this
+    run (3.10 trials/s), 36 loaded from an earlier run", never "at nan trials/s"."""
+    loaded = trials - computed
+    if not computed:
+        return f"all {trials} loaded from an earlier run (none computed in this run)"
+    now = f"{computed} computed in this run"
+    if rate is not None and math.isfinite(rate):
+        now += f" ({rate:.2f} trials/s)"
+    return now + (f", {loaded} loaded from an earlier run" if loaded else "")

@@ -128,7 +128,7 @@ def run_robust(out_dir: str | Path, *, quick: bool = False, seed: int = 0,
         The results (as written to robust.json, without the per-model outcomes).
     """
     from drake_hopleg.landing.learn import obtain_reflex
-    from drake_hopleg.learning.parallel import make_executor
+    from drake_hopleg.learning.parallel import make_executor, shutdown_now
     from drake_hopleg.robust.drops import learn_robust_reflex
     from drake_hopleg.robust.uncertainty import load_uncertainty
 
@@ -226,9 +226,11 @@ def run_robust(out_dir: str | Path, *, quick: bool = False, seed: int = 0,
             simulations += merged["simulations"]
             envelopes[case] = merged
         timings["envelope"] = time.perf_counter() - clock
-    finally:
-        if executor is not None:
-            executor.shutdown()
+    except BaseException:  # Ctrl+C, a lost cluster: stop the workers now, keep what is stored
+        shutdown_now(executor)
+        raise
+    if executor is not None:
+        executor.shutdown()
     elapsed = time.perf_counter() - start
     results = {"plan": json_clean(asdict(plan)), "seed": seed, "workers": workers,
                "scheduler": scheduler, "elapsed_s": elapsed, "simulations": simulations,
@@ -392,11 +394,15 @@ def write_summary(path: str | Path, results: Mapping[str, Any]) -> None:
             parts.append(f"{name} {100 * summary['safe_95']:.1f} cm (median "
                          f"{100 * summary['median']:.1f}, nominal model {nominal_text})")
         lines.append(f"- **{case}** ({result['models']} models): " + "; ".join(parts) + ".")
-    rate = results["simulations"] / results["elapsed_s"] if results["elapsed_s"] else math.nan
-    lines += ["", f"Run: {results['simulations']} simulated drops in "
-              f"{results['elapsed_s']:.0f} s ({rate:.1f} drops/s; workers "
-              f"{results['workers']}, scheduler {results['scheduler']}), seed "
-              f"{results['seed']}."]
+    if results["simulations"] and results["elapsed_s"]:
+        rate = results["simulations"] / results["elapsed_s"]
+        done = (f"{results['simulations']} simulated drops in {results['elapsed_s']:.0f} s "
+                f"({rate:.1f} drops/s; the rest, if any, loaded from an earlier run")
+    else:
+        done = (f"no drop simulated in this run: every result loaded from an earlier run "
+                f"({results['elapsed_s']:.0f} s")
+    lines += ["", f"Run: {done}; workers {results['workers']}, scheduler "
+              f"{results['scheduler']}), seed {results['seed']}."]
     for row in results.get("scaling") or ():
         lines.append(f"- {row['executor']} ({row['workers']} workers): "
                      f"{row['drops_per_s']:.1f} drops/s, parallel efficiency "
