@@ -162,3 +162,54 @@ def test_resume_with_the_same_config_under_another_name(learned, tmp_path, capsy
     assert learn_main([*LEARN, "--trials", "8", "--config", str(tmp_path / "b.yaml"),
                        "--resume", "--out", str(out)]) == 2
     assert "does not match this run" in one_line(capsys.readouterr().err, "hopleg learn: error:")
+
+
+# --- hopleg explore: localhost by default, a busy --port, --save checked at start ---------------
+
+
+def _listening_addresses(port: int) -> set[str]:
+    """The local addresses (hex, as /proc/net/tcp* writes them) listening on `port`."""
+    found = set()
+    for name in ("/proc/net/tcp", "/proc/net/tcp6"):
+        for line in Path(name).read_text().splitlines()[1:]:
+            fields = line.split()
+            address, hex_port = fields[1].split(":")
+            if int(hex_port, 16) == port and fields[3] == "0A":  # 0A = LISTEN
+                found.add(address)
+    return found
+
+
+@pytest.mark.skipif(not Path("/proc/net/tcp").exists(), reason="reads /proc/net/tcp")
+def test_explorer_meshcat_listens_on_localhost_unless_told():
+    from drake_hopleg.viz.explorer import start_meshcat
+
+    meshcat, where = start_meshcat(port=0)
+    assert _listening_addresses(meshcat.port()) == {"0100007F"}  # 127.0.0.1 only
+    assert "localhost only" in where and "--host 0.0.0.0" in where
+    exposed, where = start_meshcat(host="0.0.0.0", port=0)
+    assert _listening_addresses(exposed.port()) - {"0100007F"}  # another interface too
+    assert "every interface" in where
+
+
+def test_explore_with_a_busy_port_is_one_line(capsys):
+    import socket
+
+    from drake_hopleg.cli.explore import main as explore_main
+
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen(1)
+        port = taken.getsockname()[1]
+        assert explore_main(["--port", str(port), "--duration", "0"]) == 2
+    line = one_line(capsys.readouterr().err, "hopleg explore: --port")
+    assert f"port {port} is in use" in line and "--port 0" in line
+
+
+def test_explore_checks_the_save_path_at_start(capsys):
+    from drake_hopleg.cli.explore import main as explore_main
+
+    start = time.monotonic()
+    with pytest.raises(SystemExit) as exit_info:
+        explore_main(["--save", "/proc/x/a.yaml", "--duration", "0"])
+    assert exit_info.value.code == 2 and time.monotonic() - start < 10.0  # before serving
+    assert "--save /proc/x: not a writable folder" in capsys.readouterr().err

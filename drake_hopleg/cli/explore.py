@@ -1,9 +1,12 @@
 """hopleg explore: the live explorer, sliders and buttons on Meshcat.
 
     hopleg explore [--case compliant|rigid] [--config F] [--set FIELD=VALUE] [--height H]
-                   [--port P] [--save FILE] [--learn-trials N] [--duration S] [--max-idle S]
+                   [--host H] [--port P] [--save FILE] [--learn-trials N] [--duration S]
+                   [--max-idle S]
 
-Prints the Meshcat URL and serves until Ctrl+C (or --duration / --max-idle seconds).  In the
+Prints the Meshcat URL and serves until Ctrl+C (or --duration / --max-idle seconds).  Meshcat
+listens on this machine only (localhost) unless --host says otherwise (--host 0.0.0.0: every
+interface, for a browser on another machine; the page then controls this process).  In the
 page (Open Controls): sliders for the drop height, K_h, the outer PD gains K_p and K_d, the
 reflex (t1 after the predicted impact, duration, theta_r) and the drive's current limit
 (0 off, 1 on); buttons "compliant case" / "rigid case", "drop" (simulate at the accurate
@@ -20,6 +23,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from drake_hopleg.cli.options import add_scenario_arguments
+from drake_hopleg.results import OutputFolderError, prepare_output_folder
 from drake_hopleg.scenario import ConfigError, load_scenario, read_config_text
 from drake_hopleg.viz.explorer import LEARN_TRIALS
 
@@ -28,6 +32,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="hopleg explore", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     add_scenario_arguments(parser)
+    parser.add_argument("--host", default="localhost",
+                        help="the interface Meshcat listens on (default %(default)s: this "
+                             "machine only; 0.0.0.0 or '*': every interface)")
     parser.add_argument("--port", type=int, default=None,
                         help="Meshcat port (default: the first free one from 7000; 0: any)")
     parser.add_argument("--save", type=Path, default=Path("explorer_scenario.yaml"),
@@ -53,18 +60,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         text = read_config_text(args.config) if args.config is not None else None
         load_scenario(args.case, text=text, overrides=overrides)  # fail before serving
-    except ConfigError as err:
+        # "save scenario" must be able to write there: checked now, not at the click.
+        prepare_output_folder(args.save.parent, files=(args.save.name,), flag="--save")
+    except (ConfigError, OutputFolderError) as err:
         parser.error(str(err))
 
-    from pydrake.geometry import Meshcat, MeshcatParams
+    from drake_hopleg.viz.explorer import Explorer, start_meshcat
 
-    from drake_hopleg.viz.explorer import Explorer
-
-    params = MeshcatParams()
-    params.show_stats_plot = False
-    if args.port is not None:
-        params.port = args.port
-    meshcat = Meshcat(params)
+    try:
+        meshcat, where = start_meshcat(host=args.host, port=args.port)
+    except OSError as err:
+        print(f"hopleg explore: {err}", file=sys.stderr)
+        return 2
     try:
         explorer = Explorer(meshcat, case=args.case, config_text=text, overrides=overrides,
                             save_path=args.save, learn_trials=args.learn_trials)
@@ -73,7 +80,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     report = explorer.drop()  # the page opens on a landing
     if report is not None:
         print("\n".join(report.lines))
-    print(f"explorer at {meshcat.web_url()} (open the controls, top right); "
+    print(f"explorer at {meshcat.web_url()} ({where}; open the controls, top right); "
           "press Ctrl+C to quit", flush=True)
     reason = explorer.run(duration=args.duration, max_idle=args.max_idle)
     explorer.close()

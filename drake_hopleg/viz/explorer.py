@@ -283,6 +283,34 @@ def show_chart_labels(meshcat, result, *, folder: Path) -> None:
                    height=size, color=color, align=align, y=CHART_LABEL_Y)
 
 
+ALL_INTERFACES = ("*", "0.0.0.0", "::")
+
+
+def start_meshcat(*, host: str = "localhost", port: int | None = None) -> tuple[Any, str]:
+    """A Meshcat for the explorer, listening on `host` (default: this machine only) at `port`
+    (None: the first free one from 7000; 0: any free one), and where it listens, in words.
+
+    Raises:
+        OSError: the port is taken (or `host` cannot be listened on): one line that names
+            them and says how to choose another.
+    """
+    from pydrake.geometry import Meshcat, MeshcatParams
+
+    params = MeshcatParams(host=host, port=port, show_stats_plot=False)
+    try:
+        meshcat = Meshcat(params)
+    except RuntimeError as err:
+        taken = (f"port {port} is in use on {host}" if port
+                 else f"no free port from 7000 on {host}")
+        raise OSError(f"--port: Meshcat cannot listen there ({taken}, or --host {host} is not "
+                      "an interface of this machine): choose another with --port P, or "
+                      f"--port 0 for any free port ({err})") from err
+    where = (f"listening on every interface at port {meshcat.port()}: anyone who can reach "
+             "this machine can drive it" if host in ALL_INTERFACES
+             else f"listening on {host} only, port {meshcat.port()}; --host 0.0.0.0 exposes it")
+    return meshcat, where
+
+
 class Explorer:
     """Sliders and buttons on a Meshcat that set, drop, learn and save a scenario.
 
