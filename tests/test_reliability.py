@@ -213,3 +213,105 @@ def test_explore_checks_the_save_path_at_start(capsys):
         explore_main(["--save", "/proc/x/a.yaml", "--duration", "0"])
     assert exit_info.value.code == 2 and time.monotonic() - start < 10.0  # before serving
     assert "--save /proc/x: not a writable folder" in capsys.readouterr().err
+
+
+# --- a sweep point file: its summary fields against its own trace and bracket -------------------
+
+
+@pytest.fixture(scope="module")
+def sweep_point(tmp_path_factory) -> Path:
+    """A real point file of the quick sweep (one point, no reflex, ~5 s)."""
+    from drake_hopleg.cli.sweep import main as sweep_main
+
+    out = tmp_path_factory.mktemp("sweep")
+    assert sweep_main(["--quick", "--kh", "930", "--kp-kd", "1000:10", "--strategies", "none",
+                       "--workers", "1", "--no-progress", "--out", str(out)]) == 0
+    return out
+
+
+@pytest.mark.parametrize(("edit", "match"), [
+    # a height inside the bracket, never simulated
+    (lambda r: r.update(safe_height=(r["safe_height"] + r["unsafe_height"]) / 2),
+     r"result\.safe_height: \S+ m was never judged safe by the file's own trace"),
+    (lambda r: r.update(unsafe_height=r["safe_height"]),
+     r"result\.unsafe_height: \S+ m was never judged unsafe"),
+    (lambda r: r["bracket_verdicts"]["safe"].update(height=r["unsafe_height"]),
+     r"result\.safe_height: \S+ m differs from the file's own bracket_verdicts\.safe\.height"),
+])
+def test_a_point_file_whose_summary_disagrees_with_its_evidence_is_refused(
+        sweep_point, tmp_path, capsys, edit, match):
+    import shutil
+
+    from drake_hopleg.cli.sweep import main as sweep_main
+    from drake_hopleg.envelope.sweep import point_digest
+
+    out = tmp_path / "sweep"
+    shutil.copytree(sweep_point, out)
+    (file,) = (out / "points").glob("*.json")
+    record = json.loads(file.read_text())
+    assert 0.0 < record["result"]["safe_height"] < record["result"]["unsafe_height"]
+    edit(record["result"])
+    record["sha256"] = point_digest(record)  # re-hashed: the hash alone cannot catch it
+    file.write_text(json.dumps(record))
+    assert sweep_main(["--quick", "--kh", "930", "--kp-kd", "1000:10", "--strategies", "none",
+                       "--workers", "1", "--no-progress", "--out", str(out)]) == 2
+    line = one_line(capsys.readouterr().err, "hopleg sweep: error:")
+    assert re.search(match, line), line
+
+
+def test_an_untouched_point_file_is_loaded(sweep_point, capsys):
+    from drake_hopleg.cli.sweep import main as sweep_main
+
+    assert sweep_main(["--quick", "--kh", "930", "--kp-kd", "1000:10", "--strategies", "none",
+                       "--workers", "1", "--no-progress", "--out", str(sweep_point)]) == 0
+    assert "0 points computed, 1 loaded" in capsys.readouterr().out
+
+
+# --- bench, reproduce --publish, drop --reflex with a negative first value ----------------------
+
+
+@pytest.mark.parametrize("step", ["0", "nan", "1", "-1e-4", "3e-4"])
+def test_bench_refuses_a_bad_reference_step_in_one_line(capsys, step):
+    from drake_hopleg.cli.bench import main as bench_main
+
+    assert bench_main(["--reference-step", step]) == 2
+    line = one_line(capsys.readouterr().err, "hopleg bench: error: --reference-step")
+    assert "(0, 0.001] s" in line or "must divide controller.period" in line
+
+
+def test_publish_is_refused_up_front_unless_the_run_makes_what_it_publishes(tmp_path, capsys):
+    from drake_hopleg.cli.reproduce import main as reproduce_main
+
+    out = tmp_path / "report"
+    with pytest.raises(SystemExit) as exit_info:
+        reproduce_main(["--publish", "--stages", "diagram", "--out", str(out)])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    assert "--publish: the README's results need every default stage" in err
+    assert "envelope" in err and not out.exists()  # refused before anything ran
+
+
+def test_drop_reads_a_reflex_whose_first_value_is_negative(capsys):
+    from drake_hopleg.cli.drop import main as drop_main
+
+    assert drop_main(["--reflex", "-0.1,0.2,0.3", "--no-plot"]) == 2
+    # read as the reflex (not "expected one argument"), then refused for its range
+    assert "reflex.t1 = -0.1 is out of range" in capsys.readouterr().err
+
+
+def test_the_config_bounds_from_the_command_line(tmp_path, capsys):
+    from drake_hopleg.cli.drop import main as drop_main
+
+    laughs = tmp_path / "laughs.yaml"
+    laughs.write_text("a: &a [" + ",".join(["lol"] * 10) + "]\n" + "".join(
+        f"{chr(98 + i)}: &{chr(98 + i)} [" + ",".join([f"*{chr(97 + i)}"] * 10) + "]\n"
+        for i in range(8)))
+    deep = tmp_path / "deep.yaml"
+    deep.write_text("[" * 100_000)
+    for path, bound in ((laughs, "MAX_NODES"), (deep, "MAX_DEPTH")):
+        for flag in ("--config", "--reflex-file"):
+            start = time.monotonic()
+            assert drop_main([flag, str(path), "--no-plot", "--out", str(tmp_path / "d")]) == 2
+            assert time.monotonic() - start < 2.0
+            assert bound in one_line(capsys.readouterr().err, "hopleg drop:")
+    assert not (tmp_path / "d").exists()

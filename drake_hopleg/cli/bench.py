@@ -13,12 +13,15 @@ A benchmark: it prints numbers and judges nothing.
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import statistics
+import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
 
-from drake_hopleg.scenario import FIDELITIES, load_scenario
+from drake_hopleg.cli.options import joined_negative_values
+from drake_hopleg.scenario import FIDELITIES, ConfigError, load_scenario
 
 # (case, reflex (t1 [s], t2 [s], theta_r [rad]) or None): the landings every fidelity is held to.
 REFERENCE_LANDINGS: tuple[tuple[str, tuple[float, float, float] | None], ...] = (
@@ -56,6 +59,19 @@ def reference_peak_torques(step: float) -> list[float]:
             for case, reflex in REFERENCE_LANDINGS]
 
 
+def _reference_step_problem(step: float) -> str:
+    """Why `step` [s] cannot be the reference plant step ("" if it can): it must be finite,
+    at most the fast fidelity's 1 ms, and a valid simulation.time_step of the landings."""
+    if not (math.isfinite(step) and 0.0 < step <= 1e-3):
+        return "must be a plant step in (0, 0.001] s (the dt -> 0 reference of the fidelities)"
+    try:
+        for case in sorted({case for case, _ in REFERENCE_LANDINGS}):
+            _landing(case, ["simulation.fidelity=fast", f"simulation.time_step={step!r}"])
+    except ConfigError as error:
+        return str(error)
+    return ""
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="hopleg bench", description=__doc__)
     parser.add_argument("--repeats", type=int, default=7,
@@ -67,9 +83,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--pool-trials", type=int, default=40,
                         help="trials in the throughput test (per fidelity)")
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
-    args = parser.parse_args(argv)
+    args = parser.parse_args(joined_negative_values(argv, ("--reference-step",)))
     if args.repeats < 1 or args.pool_trials < 1 or args.workers < 1:
         parser.error("--repeats, --pool-trials and --workers must be >= 1")
+    problem = _reference_step_problem(args.reference_step)
+    if problem:
+        print(f"hopleg bench: error: --reference-step {args.reference_step!r}: {problem}",
+              file=sys.stderr)
+        return 2
     from drake_hopleg.trial.simulate import simulate_drop
 
     fidelities = args.fidelity or list(FIDELITIES)

@@ -12,6 +12,7 @@ from pathlib import Path
 from drake_hopleg.cli.options import (
     add_reflex_arguments,
     add_scenario_arguments,
+    joined_negative_values,
     scenario_with_reflex_from_args,
 )
 from drake_hopleg.results import (
@@ -100,7 +101,7 @@ def main(argv: list[str] | None = None) -> int:
     add_drop_arguments(parser)
     parser.add_argument("--out", default="results/drop", help="output folder")
     parser.add_argument("--no-plot", action="store_true", help="skip the figure")
-    args = parser.parse_args(argv)
+    args = parser.parse_args(joined_negative_values(argv, ("--reflex",)))
     try:
         config = config_from_args(args)
     except ConfigError as err:

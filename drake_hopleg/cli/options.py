@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import math
+import re
 import sys
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import Executor
 from pathlib import Path
 from typing import Any
@@ -56,9 +57,32 @@ def scenario_from_args(args: Any) -> Scenario:
 def add_reflex_arguments(parser: Any) -> None:
     """Adds the exclusive --reflex t1,t2,theta_r and --reflex-file FILE options."""
     group = parser.add_mutually_exclusive_group()
-    group.add_argument("--reflex", help="t1,t2,theta_r [s since release, s, rad > 0 retracts]")
+    group.add_argument("--reflex", help="t1,t2,theta_r [s since release, s, rad > 0 retracts]; "
+                                        "a negative t1 as in --reflex -0.1,0.2,0.3 is read too")
     group.add_argument("--reflex-file", type=Path,
                        help="reflex YAML (e.g. best_reflex.yaml of `hopleg learn`)")
+
+
+_NEGATIVE = re.compile(r"^-\.?\d")  # a value that starts like a negative number
+
+
+def joined_negative_values(argv: Sequence[str] | None, flags: Sequence[str]) -> list[str]:
+    """`argv` (default: sys.argv[1:]) with ``FLAG -0.1,0.2,0.3`` written ``FLAG=-0.1,0.2,0.3``
+    for each value option in `flags`: argparse (before Python 3.13) takes a value that starts
+    with "-" and is not a plain number (a list, an exponent) for an option and reports the
+    value as missing."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    out: list[str] = []
+    index = 0
+    while index < len(argv):
+        item = argv[index]
+        if item in flags and index + 1 < len(argv) and _NEGATIVE.match(argv[index + 1]):
+            out.append(f"{item}={argv[index + 1]}")
+            index += 2
+            continue
+        out.append(item)
+        index += 1
+    return out
 
 
 def reflex_from_args(args: Any) -> Reflex | None:

@@ -72,6 +72,18 @@ def parse_stages(text: str | None) -> list[Stage]:
     return [stage for stage in STAGES if stage.name in names]
 
 
+def _check_publish(selected: Sequence[Stage]) -> None:
+    """--publish writes the whole answer (the README block is the headline of every default
+    stage, and its figure the envelope's): refused before any work unless the run has every
+    default stage (cached ones are reused, so a full run after a few stages is cheap)."""
+    names = {stage.name for stage in selected}
+    lacking = [stage.name for stage in DEFAULT_STAGES if stage.name not in names]
+    if lacking:
+        raise UsageError(f"--publish: the README's results need every default stage, and "
+                         f"--stages leaves out {', '.join(lacking)}; run without --stages "
+                         "(cached stages are reused) or drop --publish")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The options of ``hopleg reproduce``."""
     parser = argparse.ArgumentParser(prog="hopleg reproduce", description=__doc__,
@@ -122,6 +134,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         studies = None if args.studies is None else args.studies.resolve()
         if studies is not None and not studies.is_dir():
             raise UsageError(f"--studies {args.studies}: not a folder")
+        if args.publish:
+            _check_publish(selected)
         out = check_out(args.out)
     except UsageError as err:
         parser.error(str(err))
@@ -142,7 +156,13 @@ def main(argv: Sequence[str] | None = None) -> int:
             atomic_write_text(out / "report.md", text)
             atomic_write_text(out / "report.html", markdown_to_html(
                 text, title="drake_hopleg reproduction" + (" (quick)" if args.quick else "")))
-            if args.publish:
+            unfinished = [name for name, outcome in outcomes.items()
+                          if outcome.status in ("failed", "missing")]
+            if args.publish and unfinished:
+                print(f"hopleg reproduce: --publish: nothing published, the stages "
+                      f"{', '.join(unfinished)} did not finish (the README keeps its block)",
+                      file=sys.stderr)
+            elif args.publish:
                 for path in publish(out, REPO_DIR):
                     print(f"published {path}")
     except UsageError as err:

@@ -19,6 +19,7 @@ from pathlib import Path
 from drake_hopleg.cli.options import (
     add_reflex_arguments,
     add_scenario_arguments,
+    joined_negative_values,
     scenario_with_reflex_from_args,
 )
 from drake_hopleg.results import atomic_write_text
@@ -43,7 +44,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--fps", type=float, default=FRAMES_PER_SECOND,
                         help="recorded frames per simulated second "
                              f"(default {FRAMES_PER_SECOND:g})")
-    args = parser.parse_args(argv)
+    args = parser.parse_args(joined_negative_values(argv, ("--reflex",)))
     if args.no_serve and args.html is None:
         parser.error("--no-serve: nothing to show without --html FILE")
     if not args.fps > 0.0:

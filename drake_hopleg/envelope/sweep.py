@@ -117,6 +117,55 @@ def _result_problem(result: Mapping[str, Any], settings: SweepSettings) -> str |
     binding = result.get("binding", [])
     if not isinstance(binding, list) or not all(isinstance(b, str) for b in binding):
         return f"result.binding: must be a list of limit names, got {binding!r}"
+    return _evidence_problem(result)
+
+
+def _verdicts(trace: Any, name: str) -> dict[float, set[bool]] | str:
+    """{height: verdicts} of a stored trace ([[height, safe], ...]), or what is wrong with it."""
+    if not isinstance(trace, list):
+        return f"result.{name}: must be a list of [height, safe], got {trace!r}"
+    verdicts: dict[float, set[bool]] = {}
+    for entry in trace:
+        if (not isinstance(entry, list) or len(entry) != 2 or isinstance(entry[0], bool)
+                or not isinstance(entry[0], int | float) or not isinstance(entry[1], bool)):
+            return f"result.{name}: {entry!r} is not a [height, safe] pair"
+        verdicts.setdefault(float(entry[0]), set()).add(entry[1])
+    return verdicts
+
+
+def _evidence_problem(result: Mapping[str, Any]) -> str | None:
+    """The summary heights against the evidence in the same file: the reported safe height
+    (and the passive one) must be a height the final search judged safe, the unsafe height one
+    it judged unsafe (the verification's trace, or the bisection's when nothing was verified),
+    and the bracket verdicts must name the same heights.  None when they agree or the file
+    holds no trace."""
+    evidence: dict[float, set[bool]] = {}
+    for name in ("trace", "verify_trace"):
+        verdicts = _verdicts(result.get(name, []), name)
+        if isinstance(verdicts, str):
+            return verdicts
+        if name == "verify_trace" and verdicts:
+            evidence = verdicts  # the verifying fidelity's verdicts are the reported ones
+        elif name == "trace":
+            evidence = verdicts
+    if not evidence:
+        return None
+    for name, verdict in (("safe_height", True), ("unsafe_height", False),
+                          ("passive_safe_height", True)):
+        height = result.get(name)
+        if height is not None and verdict not in evidence.get(float(height), set()):
+            judged = sorted(h for h, v in evidence.items() if verdict in v)
+            return (f"result.{name}: {height!r} m was never judged "
+                    f"{'safe' if verdict else 'unsafe'} by the file's own trace (judged "
+                    f"{'safe' if verdict else 'unsafe'}: {judged or 'none'})")
+    brackets = result.get("bracket_verdicts")
+    if isinstance(brackets, dict):
+        for end, name in (("safe", "safe_height"), ("unsafe", "unsafe_height")):
+            stated = brackets.get(end, {}).get("height") if isinstance(
+                brackets.get(end), dict) else None
+            if end in brackets and stated != result.get(name):
+                return (f"result.{name}: {result.get(name)!r} m differs from the file's own "
+                        f"bracket_verdicts.{end}.height {stated!r} m")
     return None
 
 
