@@ -78,3 +78,13 @@ def http_server() -> int:
     server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), Quiet)
     threading.Thread(target=server.serve_forever, daemon=True).start()
     return server.server_address[1]
+
+
+def strict_files(folder: Path) -> list[Path]:
+    """Every *.json under `folder`, each checked to be strict JSON (`results.read_json`)."""
+    from drake_hopleg.results import read_json
+
+    files = sorted(folder.rglob("*.json"))
+    for path in files:
+        read_json(path)  # refuses a bare NaN, Infinity or -Infinity
+    return files

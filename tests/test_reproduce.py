@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from hopleg_test_support import strict_files
 
 from drake_hopleg.cli.reproduce import main
 from drake_hopleg.reproduce.report import markdown_to_html
@@ -66,6 +67,9 @@ def test_run_cache_fresh_and_failures(tmp_path: Path, capsys):
             'alt="fig3_stiffness_transmissibility"') in html and "<table>" in html
     record = json.loads((out / "fig3" / STAGE_FILE).read_text(encoding="utf-8"))
     assert record["status"] == "ok" and len(record["hash"]) == 64
+    # Strict JSON: every JSON the run wrote (stage records, headline, study data) has no bare
+    # NaN or Infinity (tests/test_strict_json.py covers metrics.json and checkpoint.json).
+    assert len(strict_files(out)) >= len(SUBSET.split(",")) + 1
     assert record["settings"]["args"] == ["--quick"]
 
     # Second run: everything cached, nothing recomputed (same folders, same stage.json).
