@@ -315,3 +315,18 @@ def test_the_config_bounds_from_the_command_line(tmp_path, capsys):
             assert time.monotonic() - start < 2.0
             assert bound in one_line(capsys.readouterr().err, "hopleg drop:")
     assert not (tmp_path / "d").exists()
+
+
+# --- after a resume, the summaries say what was computed before and now -------------------------
+
+
+@pytest.mark.parametrize(("trials", "computed", "rate", "text"), [
+    (20, 0, None, "all 20 loaded from an earlier run (none computed in this run)"),
+    (20, 0, float("nan"), "all 20 loaded from an earlier run (none computed in this run)"),
+    (20, 8, 2.5, "8 computed in this run (2.50 trials/s), 12 loaded from an earlier run"),
+    (20, 20, 4.0, "20 computed in this run (4.00 trials/s)"),
+])
+def test_the_sensitivity_summary_after_a_resume(trials, computed, rate, text):
+    from drake_hopleg.robust.sensitivity_report import _computed_text
+
+    assert _computed_text(trials, computed, rate) == text

@@ -204,4 +204,6 @@ def test_the_stage_writes_indices_with_intervals_and_a_computed_summary(tmp_path
     # A second call resumes every design from its chunks.
     again = run_sensitivity(tmp_path, settings=settings, progress=False)
     assert again["trials_computed"] == 0
+    text = (tmp_path / "summary.md").read_text()  # says what was computed before and now
+    assert f"all {section['trials']} loaded from an earlier run" in text and "nan" not in text
     assert again["sections"][0]["sobol"] == section["sobol"]

@@ -31,7 +31,7 @@ from drake_hopleg.envelope.point import (
     sweep_base_config,
 )
 from drake_hopleg.learning.parallel import StalledError, finished_batches, shutdown_now
-from drake_hopleg.results import atomic_write_json, canonical_json, json_clean
+from drake_hopleg.results import atomic_write_json, canonical_json, json_clean, read_json
 from drake_hopleg.scenario import Scenario, config_to_yaml, validate
 
 __all__ = ["POINT_FORMAT", "POINT_TIMEOUT_S", "SweepCacheError", "SweepError", "SweepResult",
@@ -173,8 +173,8 @@ def _load_point(path: Path, point: GridPoint, settings: SweepSettings,
                 settings_record: Mapping[str, Any]) -> dict | str:
     """The stored record, or a text saying why it cannot be used (naming the field)."""
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError) as error:
+        data = read_json(path)  # strict: a bare NaN is refused
+    except (OSError, ValueError, RecursionError) as error:
         return f"corrupt (not readable JSON: {error})"
     if not isinstance(data, dict) or data.get("format") != POINT_FORMAT:
         return f"corrupt (not a point file of format {POINT_FORMAT!r})"
