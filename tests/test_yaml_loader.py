@@ -6,6 +6,7 @@ of type rules (a bool is not a number)."""
 from __future__ import annotations
 
 import dataclasses
+import re
 import time
 import typing
 from pathlib import Path
@@ -170,9 +171,11 @@ WRONG = {float: ["true", "false", "[1]", "{a: 1}", "text"], int: ["true", "1.5",
 def test_every_field_refuses_a_value_of_the_wrong_type(data):
     name, kind = data.draw(st.sampled_from([f for f in FIELDS if f[1] in WRONG]))
     value = data.draw(st.sampled_from(WRONG[kind]))
-    group, field = name.split(".")
-    with pytest.raises(ConfigError, match=rf"{group}\.{field}: expected"):
-        load_scenario("compliant", text=f"{group}:\n  {field}: {value}\n")
+    text = value
+    for part in reversed(name.split(".")):
+        text = f"{{{part}: {text}}}"
+    with pytest.raises(ConfigError, match=rf"{re.escape(name)}: expected"):
+        load_scenario("compliant", text=text)
 
 
 @pytest.mark.parametrize("text,where", [
