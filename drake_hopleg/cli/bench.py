@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import statistics
 import subprocess
@@ -34,7 +35,8 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-from drake_hopleg.scenario import FIDELITIES, load_scenario
+from drake_hopleg.cli.options import joined_negative_values
+from drake_hopleg.scenario import FIDELITIES, ConfigError, load_scenario
 
 # (case, reflex (t1 [s], t2 [s], theta_r [rad]) or None): the landings every fidelity is held to.
 REFERENCE_LANDINGS: tuple[tuple[str, tuple[float, float, float] | None], ...] = (
@@ -211,6 +213,19 @@ def compare_to_baseline(baseline: Path, fidelities: list[str], *, repeats: int,
           "of Simulator.AdvanceTo; rest = Python outside it")
 
 
+def _reference_step_problem(step: float) -> str:
+    """Why `step` [s] cannot be the reference plant step ("" if it can): it must be finite,
+    at most the fast fidelity's 1 ms, and a valid simulation.time_step of the landings."""
+    if not (math.isfinite(step) and 0.0 < step <= 1e-3):
+        return "must be a plant step in (0, 0.001] s (the dt -> 0 reference of the fidelities)"
+    try:
+        for case in sorted({case for case, _ in REFERENCE_LANDINGS}):
+            _landing(case, ["simulation.fidelity=fast", f"simulation.time_step={step!r}"])
+    except ConfigError as error:
+        return str(error)
+    return ""
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if argv[:1] == ["--child"]:  # a timing child (see `_child`): one JSON line out
@@ -231,11 +246,16 @@ def main(argv: list[str] | None = None) -> int:
                         help="a checkout of an earlier commit to time against (its root folder)")
     parser.add_argument("--rounds", type=int, default=3,
                         help="with --baseline: B A pairs of timing children")
-    args = parser.parse_args(argv)
+    args = parser.parse_args(joined_negative_values(argv, ("--reference-step",)))
     if args.repeats < 1 or args.pool_trials < 1 or args.workers < 1 or args.rounds < 1:
         parser.error("--repeats, --pool-trials, --workers and --rounds must be >= 1")
     if args.baseline is not None and not (args.baseline / "drake_hopleg").is_dir():
         parser.error(f"--baseline {args.baseline}: no drake_hopleg package in that folder")
+    problem = _reference_step_problem(args.reference_step)
+    if problem:
+        print(f"hopleg bench: error: --reference-step {args.reference_step!r}: {problem}",
+              file=sys.stderr)
+        return 2
     from drake_hopleg.trial.simulate import simulate_drop
 
     fidelities = args.fidelity or list(FIDELITIES)

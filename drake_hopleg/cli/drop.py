@@ -12,9 +12,15 @@ from pathlib import Path
 from drake_hopleg.cli.options import (
     add_reflex_arguments,
     add_scenario_arguments,
+    joined_negative_values,
     scenario_with_reflex_from_args,
 )
-from drake_hopleg.results import atomic_save_npz, atomic_savefig, atomic_write_text
+from drake_hopleg.results import (
+    atomic_save_npz,
+    atomic_savefig,
+    atomic_write_json,
+    atomic_write_text,
+)
 from drake_hopleg.scenario import ConfigError, Scenario, config_to_yaml
 
 
@@ -95,7 +101,7 @@ def main(argv: list[str] | None = None) -> int:
     add_drop_arguments(parser)
     parser.add_argument("--out", default="results/drop", help="output folder")
     parser.add_argument("--no-plot", action="store_true", help="skip the figure")
-    args = parser.parse_args(argv)
+    args = parser.parse_args(joined_negative_values(argv, ("--reflex",)))
     try:
         config = config_from_args(args)
     except ConfigError as err:
@@ -119,11 +125,9 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     write_series(result.series, out)
     atomic_write_text(out / "config.yaml", config_to_yaml(config))
-    import json
-
     record = metrics_record(result.series, result.metrics)
     record["safety"] = verdict.as_dict()
-    atomic_write_text(out / "metrics.json", json.dumps(record, indent=2) + "\n")
+    atomic_write_json(out / "metrics.json", record)  # strict JSON: a NaN metric is null
     if not args.no_plot:
         import matplotlib
 
