@@ -233,7 +233,8 @@ def plot_bode(
     Args:
         curves: {label: {"f_hz", "magnitude_db", "phase_deg"}}, as from `read_curves_csv`.
         title: the figure title (name the paper's figure, e.g. "Fig. 3: ...").
-        probe_frequencies_hz: frequencies marked with dotted vertical lines, Hz.
+        probe_frequencies_hz: frequencies marked with dotted vertical lines, each labelled
+            ("10 Hz") on the phase panel, where the table reads phase and reaction time, Hz.
 
     Returns:
         a `matplotlib.figure.Figure` (not registered with pyplot).
@@ -253,6 +254,10 @@ def plot_bode(
     for f in probe_frequencies_hz:
         for axis in (axis_magnitude, axis_phase):
             axis.axvline(f, color="0.6", linewidth=0.8, linestyle=":")
+        # Named where they are read: the table's phase and reaction-time columns.
+        axis_phase.annotate(f"{f:g} Hz", xy=(f, 1.0), xycoords=("data", "axes fraction"),
+                            xytext=(3, -3), textcoords="offset points", ha="left", va="top",
+                            fontsize="small", color="0.3")
     axis_magnitude.set_ylabel("magnitude |T| (dB)")
     axis_phase.set_ylabel("phase of T (deg, negative = lag)")
     axis_phase.set_xlabel("frequency (Hz)")

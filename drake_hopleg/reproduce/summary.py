@@ -167,6 +167,13 @@ def _tau(spread: Mapping[str, float] | None) -> str:
             f"(n = {spread['n']})")
 
 
+def from_to(start: float, end: float, *, fmt: str, unit: str = "") -> str:
+    """ "from 4.9 to 34.3 Hz", or "unchanged at 8.7 dB" when both ends print the same at `fmt`
+    (a sweep that leaves a quantity where it was must not read like a typo)."""
+    a, b = format(start, fmt), format(end, fmt)
+    return f"unchanged at {a}{unit}" if a == b else f"from {a} to {b}{unit}"
+
+
 def _pct(x: float) -> str:
     text = f"{100 * x:+.1f} %"
     return "0.0 %" if text in ("+0.0 %", "-0.0 %") else text
@@ -387,14 +394,22 @@ def _section_notes(stage: str, out: Path) -> list[str]:
         lo, hi = min(table, key=lambda r: r[key]), max(table, key=lambda r: r[key])
         name = "stiffness k" if stage == "fig3" else "damping ratio"
         unit = " N/m" if stage == "fig3" else ""
-        return [f"Raising the {name} from {lo[key]:g}{unit} to {hi[key]:g}{unit} moves the "
-                f"resonance from {lo['peak_f_hz']:.1f} to {hi['peak_f_hz']:.1f} Hz (peak "
-                f"{lo['peak_magnitude_db']:.1f} to {hi['peak_magnitude_db']:.1f} dB) and the "
-                f"crossover |T| = 1 from {lo['crossover_f_hz']:.1f} to "
-                f"{hi['crossover_f_hz']:.1f} Hz: above the crossover the spring attenuates "
-                f"the impact.",
-                f"The reaction time at 10 Hz goes from {lo['reaction_time_ms_at_10hz']:.0f} to "
-                f"{hi['reaction_time_ms_at_10hz']:.0f} ms."]
+
+        def change(column: str, fmt: str, unit: str) -> str:
+            return from_to(_float(lo[column]), _float(hi[column]), fmt=fmt, unit=unit)
+
+        def moves(what: str, column: str) -> str:
+            text = change(column, ".1f", " Hz")
+            return f"{'leaves' if text.startswith('unchanged') else 'moves'} the {what} {text}"
+
+        reaction = change("reaction_time_ms_at_10hz", ".1f", " ms")
+        return [f"Raising the {name} from {lo[key]:g}{unit} to {hi[key]:g}{unit} "
+                f"{moves('resonance', 'peak_f_hz')} (peak "
+                f"{change('peak_magnitude_db', '.1f', ' dB')}) and "
+                f"{moves('crossover |T| = 1', 'crossover_f_hz')}: above the crossover the "
+                f"spring attenuates the impact.",
+                f"The reaction time at 10 Hz "
+                f"{reaction if reaction.startswith('unchanged') else 'goes ' + reaction}."]
     if stage == "spectrum":
         verdicts = (_read_json(folder / "impact_spectrum_table.json") or {}).get("verdict", [])
         return [f"{v.split(':', 1)[0]}: {v.split('->', 1)[1].split('.', 1)[0].strip()}."
