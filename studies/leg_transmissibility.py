@@ -46,6 +46,13 @@ QUICK_FREQUENCIES_HZ = (1.0, 3.0, 10.0, 30.0)
 STIFF_CANDIDATES = (20000.0, 10000.0, 5000.0, 4000.0, 3000.0, 2500.0, 2000.0)
 QUICK_STIFF_CANDIDATES = (20000.0, 5000.0, 3000.0, 2000.0)
 PROBE_HZ = (10.0, 30.0)
+# Above QUASI_STATIC_HZ and below this |F_foot / F| the net foot force has (nearly) vanished:
+# tau / F_foot is then a ratio of a finite torque to ~0 N, not a transmissibility; the figure
+# leaves such points out of its axis scaling (open markers on the top edge) and the notes say why.
+# Below QUASI_STATIC_HZ the ground takes the force statically (|F_foot / F| ~ 0.02 at 1 Hz) and
+# tau / F_foot is the lever arm, as it should be.
+FOOT_FORCE_FLOOR = 0.05
+QUASI_STATIC_HZ = 2.0
 CURVE_COLUMNS = (
     "case", "f_hz", "h_foot_re", "h_foot_im", "h_foot_magnitude_m", "h_foot_phase_deg",
     "h_applied_re", "h_applied_im", "h_applied_magnitude_m", "h_applied_phase_deg",
@@ -214,12 +221,19 @@ def notes(summary: list[dict], searches: dict, requested: tuple[float, float]) -
             + ", ".join(f"{row[f'one_dof_reaction_time_ms_at_{p:g}hz']:.1f} ms" for p in PROBE_HZ)
             + ")."
         )
-        if row["min_foot_force_over_force"] < 0.05 and row["min_foot_force_f_hz"] > 2.0:
+        if (row["min_foot_force_over_force"] < FOOT_FORCE_FLOOR
+                and row["min_foot_force_f_hz"] > QUASI_STATIC_HZ):
             lines.append(
                 f"{name}: at {row['min_foot_force_f_hz']:g} Hz the net foot force nearly "
-                f"vanishes (|F_foot / F| = {row['min_foot_force_over_force']:.4f}): the leg with "
-                "its foot free vertically resonates there, so tau/F_foot is large and its phase "
-                "jumps; with the ground attached tau/F_applied stays moderate.")
+                f"vanishes (|F_foot / F| = {row['min_foot_force_over_force']:.4f}: the ground's "
+                "force change cancels the applied force). tau/F_foot is the response of the leg "
+                "driven by the force on its foot, i.e. with the foot free vertically, and that "
+                "leg resonates there: a finite link torque needs almost no net foot force, so "
+                "the ratio is large and its phase jumps. It is a resonance of the ratio, not a "
+                "large torque: tau/F_applied (the ground attached) stays moderate. The figure "
+                f"keeps points with |F_foot / F| < {FOOT_FORCE_FLOOR:g} (above "
+                f"{QUASI_STATIC_HZ:g} Hz) out of its axis scaling "
+                "(open markers on the top edge, value written beside them).")
     for name, tried in searches.items():
         chosen = next(t for t in tried if t["stable"])
         failed = [t for t in tried if not t["stable"]]
@@ -271,18 +285,24 @@ def read_curves(path: Path) -> dict[str, dict[str, np.ndarray]]:
     return {k: {c: np.asarray(v) for c, v in curve.items()} for k, curve in curves.items()}
 
 
-def plot(out: Path) -> list[Path]:
-    """Draws the figure from the saved curves CSV (and the labels from the JSON)."""
+def off_scale(curve: dict[str, np.ndarray]) -> np.ndarray:
+    """The frequencies (mask) where tau / F_foot divides by a vanishing net foot force
+    (|F_foot / F| < FOOT_FORCE_FLOOR above QUASI_STATIC_HZ, `notes`): left out of the figure's
+    axis scaling."""
+    return ((curve["foot_force_over_force_magnitude"] < FOOT_FORCE_FLOOR)
+            & (curve["f_hz"] > QUASI_STATIC_HZ))
+
+
+def draw(curves: dict[str, dict[str, np.ndarray]], labels: dict[str, str]):
+    """The figure of `read_curves` data (a matplotlib Figure, not attached to pyplot)."""
     from matplotlib.figure import Figure
 
-    curves = read_curves(out / f"{STEM}_curves.csv")
-    meta = study.read_json(out / f"{STEM}.json")
-    labels = {row["case"]: row["label"] for row in meta["table"]}
     figure = Figure(figsize=(12.0, 7.5), layout="constrained")
     axes = figure.subplots(2, 2, sharex=True)
     colours = {"compliant-impedance": "tab:blue", "compliant-stiff": "tab:cyan",
                "rigid-impedance": "tab:red", "rigid-stiff": "tab:orange"}
     drawn_model = set()
+    masked = []  # (axis, f, value, colour, |F_foot/F|) of the off-scale points
     for name, curve in curves.items():
         colour = colours.get(name, "k")
         f = curve["f_hz"]
@@ -290,9 +310,18 @@ def plot(out: Path) -> list[Path]:
                 ("h_foot", "tau / F_foot (net vertical force on the foot)"),
                 ("h_applied", "tau / F_applied (force added at the foot, ground in parallel)"))):
             axis_mag, axis_phase = axes[0, column], axes[1, column]
-            axis_mag.loglog(f, curve[f"{prefix}_magnitude_m"], "o-", color=colour, markersize=3,
+            magnitude = curve[f"{prefix}_magnitude_m"].copy()
+            phase = curve[f"{prefix}_phase_deg"].copy()
+            if prefix == "h_foot":
+                hidden = off_scale(curve)
+                for k in np.flatnonzero(hidden):
+                    masked.append((axis_mag, f[k], magnitude[k], colour,
+                                   curve["foot_force_over_force_magnitude"][k]))
+                    masked.append((axis_phase, f[k], phase[k], colour, math.nan))
+                magnitude[hidden], phase[hidden] = np.nan, np.nan
+            axis_mag.loglog(f, magnitude, "o-", color=colour, markersize=3,
                             label=labels.get(name, name))
-            axis_phase.semilogx(f, curve[f"{prefix}_phase_deg"], "o-", color=colour,
+            axis_phase.semilogx(f, phase, "o-", color=colour,
                                 markersize=3, label=labels.get(name, name))
             axis_mag.set_title(title, fontsize="medium")
         transmission = name.split("-")[0]
@@ -302,6 +331,15 @@ def plot(out: Path) -> list[Path]:
                                  (axes[1, 0], "one_dof_phase_deg")):
                 axis.plot(f, curve[column], "--", color=colour, linewidth=1.2,
                           label=f"1-DOF r T(s), {transmission} Kh")
+    for axis, f, value, colour, ratio in masked:
+        # The limits are those of the plotted (finite) points; the masked point sits on the edge.
+        top = axis.get_ylim()[1]
+        axis.plot([f], [top], marker="^" if value > top else "o", markerfacecolor="none",
+                  markeredgecolor=colour, markersize=7, clip_on=False, linestyle="none")
+        text = (f"{value:.3g} m off scale: |F_foot/F| = {ratio:.3f}" if math.isfinite(ratio)
+                else f"{value:.0f} deg (off scale)")
+        axis.annotate(text, xy=(f, top), xytext=(-6, -10), textcoords="offset points",
+                      ha="right", va="top", fontsize="x-small", color=colour)
     for axis in axes[0]:
         axis.set_ylabel("|tau / F| (N m / N = m)")
     for axis in axes[1]:
@@ -311,11 +349,24 @@ def plot(out: Path) -> list[Path]:
             axis.axvline(probe, color="0.6", linestyle=":", linewidth=0.8)
     for axis in axes.ravel():
         axis.grid(True, which="both", linewidth=0.3)
-    axes[0, 0].legend(fontsize="x-small")
+    axes[0, 0].legend(fontsize="x-small", loc="upper left")
     axes[1, 1].legend(fontsize="x-small")
-    figure.suptitle("Beyond the paper (cf. Figs. 3-5): the leg model's transmissibility, standing, "
-                    "vertical foot force -> link torque (stepped sine on the Drake model)")
-    return save_figure(figure, out, STEM, dpi=150)
+    title = ("Beyond the paper (cf. Figs. 3-5): the leg model's transmissibility, standing, "
+             "vertical foot force -> link torque (stepped sine on the Drake model)")
+    if masked:
+        title += (f"\nopen markers: the net foot force vanishes (|F_foot/F| < "
+                  f"{FOOT_FORCE_FLOOR:g}), tau/F_foot is a resonance of the ratio, kept out "
+                  "of the axis scaling (notes)")
+    figure.suptitle(title)
+    return figure
+
+
+def plot(out: Path) -> list[Path]:
+    """Draws the figure from the saved curves CSV (and the labels from the JSON)."""
+    curves = read_curves(out / f"{STEM}_curves.csv")
+    meta = study.read_json(out / f"{STEM}.json")
+    labels = {row["case"]: row["label"] for row in meta["table"]}
+    return save_figure(draw(curves, labels), out, STEM, dpi=150)
 
 
 def run(argv: Sequence[str] | None = None) -> dict[str, Path]:

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from drake_hopleg.analysis.bode_plots import (
@@ -60,3 +61,48 @@ def test_bode_probe_lines_are_labelled(tmp_path: Path) -> None:
     figure = plot_bode(curves, title="t", probe_frequencies_hz=(10.0, 30.0))
     labels = {text.get_text(): text.xy[0] for axis in figure.axes for text in axis.texts}
     assert labels == {"10 Hz": pytest.approx(10.0), "30 Hz": pytest.approx(30.0)}
+
+
+def _leg_study():
+    import importlib
+
+    return importlib.import_module("drake_hopleg.studies.leg_transmissibility")
+
+
+def _leg_curve(f: np.ndarray, ratio: np.ndarray, h_foot: np.ndarray) -> dict[str, np.ndarray]:
+    curve = {column: np.zeros_like(f) for column in _leg_study().CURVE_COLUMNS[1:]}
+    curve.update(f_hz=f, foot_force_over_force_magnitude=ratio, h_foot_magnitude_m=h_foot,
+                 h_applied_magnitude_m=np.full_like(f, 0.1), one_dof_magnitude_m=0.25 + 0 * f)
+    return curve
+
+
+def test_leg_transmissibility_masks_the_vanishing_foot_force() -> None:
+    leg = _leg_study()
+    f = np.array([1.0, 10.0, 30.0, 60.0])
+    # 1 Hz: the ground takes the force statically (ratio 0.017) and tau/F_foot is the lever
+    # arm: plotted. 60 Hz: the net foot force vanishes (0.007), the ratio is 16.9 m: masked.
+    rigid = _leg_curve(f, np.array([0.017, 0.46, 0.44, 0.007]),
+                       np.array([0.23, 0.24, 0.21, 16.9]))
+    assert leg.off_scale(rigid).tolist() == [False, False, False, True]
+    figure = leg.draw({"rigid-impedance": rigid}, {"rigid-impedance": "rigid"})
+    magnitude_axis = figure.axes[0]
+    plotted = magnitude_axis.lines[0].get_ydata()
+    assert plotted[0] == pytest.approx(0.23) and np.isnan(plotted[3])
+    assert magnitude_axis.get_ylim()[1] < 2.0  # the axis is scaled by the 0.2-0.3 m points
+    texts = [t.get_text() for t in magnitude_axis.texts]
+    assert any("16.9 m off scale" in t and "0.007" in t for t in texts)
+
+
+def test_leg_transmissibility_note_explains_the_spike() -> None:
+    leg = _leg_study()
+    row = dict(case="rigid-impedance", standing_knee_angle_deg=90.8,
+               standing_link_torque_N_m=-27.4, lever_arm_m=-0.2549, lowest_f_hz=1.0,
+               h_foot_lowest_re_m=-0.2276, h_foot_lowest_over_lever_arm=0.893,
+               mass_fraction_above_knee=0.921, h_applied_lowest_m=0.0038,
+               grf_over_force_lowest_re=-1.016, h_foot_peak_m=16.9, h_foot_peak_f_hz=60.0,
+               one_dof_fn_hz=52.1, min_foot_force_over_force=0.0067, min_foot_force_f_hz=60.0,
+               **{f"{name}_at_{p:g}hz": 1.0 for p in leg.PROBE_HZ
+                  for name in ("reaction_time_ms", "one_dof_reaction_time_ms")})
+    text = " ".join(leg.notes([row], {}, (20000.0, 200.0)))
+    assert "at 60 Hz the net foot force nearly vanishes (|F_foot / F| = 0.0067" in text
+    assert "foot free vertically" in text and "out of its axis scaling" in text

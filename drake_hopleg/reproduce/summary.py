@@ -410,6 +410,9 @@ def _section_notes(stage: str, out: Path) -> list[str]:
                 f"spring attenuates the impact.",
                 f"The reaction time at 10 Hz "
                 f"{reaction if reaction.startswith('unchanged') else 'goes ' + reaction}."]
+    if stage == "leg_transmissibility":
+        notes = (_read_json(folder / "leg_transmissibility.json") or {}).get("notes", [])
+        return [note for note in notes if "net foot force nearly vanishes" in note]
     if stage == "spectrum":
         verdicts = (_read_json(folder / "impact_spectrum_table.json") or {}).get("verdict", [])
         return [f"{v.split(':', 1)[0]}: {v.split('->', 1)[1].split('.', 1)[0].strip()}."
