@@ -76,6 +76,14 @@ def run_ground(label: str, config, args) -> tuple[dict, dict]:
 
 
 def plot(meta: dict, data: dict, out: Path) -> list[Path]:
+    """Draws the figure (`draw`) and saves it as out/impact_detection.png and .svg."""
+    return study.finish_figure(draw(meta, data), out, STEM, dpi=130)
+
+
+def draw(meta: dict, data: dict):
+    """One panel per ground: the normalized signals, the release and the detections (markers on
+    the zero line), the free-fall and the experiment's impact times; the legend sits in the
+    empty lower left, clear of the markers."""
     plt = study.pyplot()
     grounds = meta["grounds"]
     fig, axes = plt.subplots(len(grounds), 1, figsize=(8, 3.4 * len(grounds)), squeeze=False)
@@ -107,10 +115,14 @@ def plot(meta: dict, data: dict, out: Path) -> list[Path]:
                      f"{info['ground_damping']:g} N s/m: lead of the contact sensor "
                      f"{1e3 * info['lead']:.0f} ms (paper: 25 ms)", fontsize=9)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, loc="upper left")
+        ax.set_ylim(-1.1, 1.1)
+        # Below the zero line before the impact nothing is drawn: the legend cannot hide the
+        # release marker (t = 0, y = 0) or the detections there.
+        ax.legend(fontsize=7, loc="lower left", ncols=2, bbox_to_anchor=(0.0, 0.0, 1.0, 0.45))
     fig.suptitle(f"Fig. 10 analogue: impact detection, {meta['drop_height']:g} m drop "
                  f"({meta['case']} leg)")
-    return study.finish_figure(fig, out, STEM, dpi=130)
+    fig.tight_layout()
+    return fig
 
 
 def run(argv: Sequence[str] | None = None) -> dict[str, Path]:

@@ -106,3 +106,30 @@ def test_leg_transmissibility_note_explains_the_spike() -> None:
     text = " ".join(leg.notes([row], {}, (20000.0, 200.0)))
     assert "at 60 Hz the net foot force nearly vanishes (|F_foot / F| = 0.0067" in text
     assert "foot free vertically" in text and "out of its axis scaling" in text
+
+
+def _covered_by_legend(axis, x: float, y: float) -> bool:
+    """Whether the axis' legend box covers the data point (x, y) once the figure is drawn."""
+    axis.figure.canvas.draw()
+    box = axis.get_legend().get_window_extent()
+    return bool(box.contains(*axis.transData.transform((x, y))))
+
+
+def test_impact_detection_legend_leaves_the_release_marker_visible() -> None:
+    import importlib
+
+    detection = importlib.import_module("drake_hopleg.studies.impact_detection")
+    t = np.linspace(0.0, 0.25, 251)
+    after = np.clip(t - 0.143, 0.0, None)
+    data, grounds = {}, []
+    for label in ("ground", "pad"):
+        data.update({f"{label}_time": t, f"{label}_knee_velocity": after,
+                     f"{label}_deflection_torque": -after, f"{label}_link_torque": -after,
+                     f"{label}_grf_normal": 1e4 * after})
+        grounds.append(dict(label=label, contact_detection=0.145, torque_detection=0.147,
+                            free_fall_prediction=0.143, impact_time=0.143, lead=0.002,
+                            ground_stiffness=3e4, ground_damping=1e3))
+    figure = detection.draw(dict(grounds=grounds, drop_height=0.1, case="compliant"), data)
+    for axis in figure.axes:
+        for x_ms in (0.0, 145.0, 147.0):  # release, contact and torque detections, y = 0
+            assert not _covered_by_legend(axis, x_ms, 0.0), x_ms
