@@ -341,28 +341,43 @@ def drive_summary_markdown(result: dict[str, Any]) -> str:
 
 def plot(out: Path, landings: list[dict[str, Any]], configs: dict) -> None:
     """drive_current.png: the current of each landing on both drives, with the limit."""
+    study.finish_figure(draw(landings, configs), out, "drive_current", dpi=130, tight=False)
+
+
+def draw(landings: list[dict[str, Any]], configs: dict):
+    """The current of each landing, one panel per case and drive, with the limit; one legend for
+    all panels, below them, so that no legend covers the band near -limit where the clamp
+    acts (one colour per reflex in every panel)."""
     plt = study.pyplot()
-    fig, axes = plt.subplots(2, 2, figsize=(11, 6.5), layout="constrained", sharex=True)
+    fig, axes = plt.subplots(2, 2, figsize=(11, 7.0), layout="constrained", sharex=True)
+    reflexes = list(dict.fromkeys(r["reflex"] for r in landings))
+    colours = {name: f"C{k}" for k, name in enumerate(reflexes)}
     for row_axes, case in zip(axes, CASES, strict=True):
         for ax, drive in zip(row_axes, DRIVES, strict=True):
             config = configs[case, drive.name]
             for r in landings:
                 if r["case"] == case and r["drive"] == drive.name:
                     s = r["series"]
-                    ax.plot(1e3 * s["time"], s["current"], lw=1.0, label=r["reflex"])
+                    ax.plot(1e3 * s["time"], s["current"], lw=1.0, color=colours[r["reflex"]],
+                            label=r["reflex"])
             limit = config.controller.current_limit
             for sign in (1, -1):
                 ax.axhline(sign * limit, color="k", ls="--", lw=0.8,
-                           label=f"current limit {limit:g} A" if sign > 0 else None)
+                           label="current limit" if sign > 0 else None)
             ax.set_title(f"{case}: {drive_label(config)}", fontsize=9)
             ax.set_ylabel("current i [A]")
             ax.grid(alpha=0.3)
-            ax.legend(fontsize=6, loc="lower right")
+    handles: dict[str, Any] = {}
+    for ax in axes.ravel():
+        for handle, label in zip(*ax.get_legend_handles_labels(), strict=True):
+            handles.setdefault(label, handle)
+    fig.legend(handles.values(), handles.keys(), loc="outside lower center", ncols=2,
+               fontsize=7)
     for ax in axes[-1]:
         ax.set_xlabel("time since release [ms]")
     fig.suptitle("The drive: motor current of the landings on both drives (Fig. 8/9 "
-                 "companion)")
-    study.finish_figure(fig, out, "drive_current", dpi=130, tight=False)
+                 "companion); dashed: the current limit of each drive")
+    return fig
 
 
 def main(argv: Sequence[str] | None = None) -> int:

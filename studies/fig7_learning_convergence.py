@@ -141,14 +141,39 @@ def _simulate(args: argparse.Namespace) -> None:
 
 
 def _load(path: Path) -> dict:
-    """{(part, case, optimizer, seed): {"reward": array, "failed": array}} from the CSV."""
-    runs: dict = defaultdict(lambda: {"reward": [], "failed": []})
+    """{(part, case, optimizer, seed): {"reward", "failed", "tau_max": array}} from the CSV."""
+    runs: dict = defaultdict(lambda: {"reward": [], "failed": [], "tau_max": []})
     with open(path, newline="", encoding="utf-8") as handle:
         for row in csv.DictReader(handle):
             key = (row["part"], row["case"], row["optimizer"], int(row["seed"]))
             runs[key]["reward"].append(float(row["reward"]))
             runs[key]["failed"].append(row["failed"] == "true")
+            runs[key]["tau_max"].append(float(row["tau_max"]))
     return {k: {n: np.array(v) for n, v in d.items()} for k, d in runs.items()}
+
+
+def best_tau_so_far(reward: np.ndarray, failed: np.ndarray, tau_max: np.ndarray) -> np.ndarray:
+    """After each trial, the tau* [N m] of the best-rewarded trial so far (the optimizer's best;
+    failed trials, reward 0 and tau* NaN, never count): one value per trial, NaN only before the
+    first trial that did not fail."""
+    score = np.where(failed | ~np.isfinite(reward), -np.inf, reward)
+    best = np.full(reward.size, np.nan)
+    current, where = -np.inf, -1
+    for k, value in enumerate(score):
+        if value > current:
+            current, where = value, k
+        if where >= 0:
+            best[k] = tau_max[where]
+    return best
+
+
+def comparison_curves(runs: dict) -> dict[str, np.ndarray]:
+    """{optimizer: (seeds x trials) best tau* so far} of the comparison part, rigid case."""
+    curves: dict[str, list[np.ndarray]] = defaultdict(list)
+    for key, d in sorted(runs.items()):
+        if key[0] == "comparison":
+            curves[key[2]].append(best_tau_so_far(d["reward"], d["failed"], d["tau_max"]))
+    return {method: np.array(c) for method, c in curves.items()}
 
 
 def _plot(out: Path) -> None:
@@ -178,27 +203,41 @@ def _plot(out: Path) -> None:
                  f"reward\n{drive}")
     study.finish_figure(fig, out, "fig7_learning_convergence", dpi=150, tight=False)
 
+    fig = draw_comparison(comparison_curves(runs), drive=drive)
+    study.finish_figure(fig, out, "fig7_optimizer_comparison", dpi=150, tight=False)
+    print(f"wrote {out}/fig7_learning_convergence.png/.svg, fig7_optimizer_comparison.png/.svg")
+
+
+def draw_comparison(curves: dict[str, np.ndarray], *, drive: str):
+    """The companion figure: per optimizer the median over seeds of the best tau* so far [N m]
+    (band = min to max), every curve to the last trial, its end marked and valued (the curves
+    meet on a plateau within a fraction of a N m: distinct line styles keep each visible)."""
+    plt = study.pyplot()
     fig, ax = plt.subplots(figsize=(7.5, 4.5), layout="constrained")
-    for method, color in zip(METHODS, ("k", "tab:orange", "tab:green", "tab:purple"),
-                             strict=True):
-        curves = [np.maximum.accumulate(d["reward"]) for k, d in sorted(runs.items())
-                  if k[0] == "comparison" and k[2] == method]
-        if not curves:
+    styles = dict(zip(METHODS, (("k", "-"), ("tab:orange", "--"), ("tab:green", "-."),
+                                ("tab:purple", ":")), strict=True))
+    for method in METHODS:
+        if method not in curves:
             continue
-        curves = np.array(curves)
-        trial = np.arange(1, curves.shape[1] + 1)
-        ax.plot(trial, np.median(curves, axis=0), color=color, lw=1.6,
-                label=f"{METHOD_LABELS[method]} (median of {len(curves)})")
-        ax.fill_between(trial, curves.min(axis=0), curves.max(axis=0), color=color, alpha=0.15)
+        color, style = styles[method]
+        runs = curves[method]
+        trial = np.arange(1, runs.shape[1] + 1)
+        with np.errstate(all="ignore"):  # all-NaN columns before any run's first success
+            median = np.nanmedian(runs, axis=0) if np.isfinite(runs).any() else runs[0]
+        ax.plot(trial, median, color=color, ls=style, lw=1.6,
+                label=f"{METHOD_LABELS[method]} (median of {len(runs)}): "
+                      f"{median[-1]:.1f} N m at trial {trial[-1]}")
+        ax.plot([trial[-1]], [median[-1]], "o", color=color, ms=5)
+        ax.fill_between(trial, np.nanmin(runs, axis=0), np.nanmax(runs, axis=0), color=color,
+                        alpha=0.12)
     ax.set_xscale("log")
     ax.set_xlabel("trial [-]")
-    ax.set_ylabel("best reward so far [-]")
+    ax.set_ylabel(r"best $\tau^*$ so far (peak link torque) [N m]")
     ax.set_title("Fig. 7 (companion): RLPF vs baselines, rigid case, same budget\n"
                  f"median over seeds, band = min to max; {drive}", fontsize=9)
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(loc="lower right", fontsize=8)
-    study.finish_figure(fig, out, "fig7_optimizer_comparison", dpi=150, tight=False)
-    print(f"wrote {out}/fig7_learning_convergence.png/.svg, fig7_optimizer_comparison.png/.svg")
+    fig.legend(loc="outside lower center", ncols=2, fontsize=8)
+    return fig
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -3,6 +3,7 @@ plotted data or the generated text, never the picture."""
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -133,3 +134,97 @@ def test_impact_detection_legend_leaves_the_release_marker_visible() -> None:
     for axis in figure.axes:
         for x_ms in (0.0, 145.0, 147.0):  # release, contact and torque detections, y = 0
             assert not _covered_by_legend(axis, x_ms, 0.0), x_ms
+
+
+def _fig7_study():
+    import importlib
+
+    return importlib.import_module("drake_hopleg.studies.fig7_learning_convergence")
+
+
+def test_best_tau_so_far_follows_the_best_reward_and_skips_failures() -> None:
+    fig7 = _fig7_study()
+    scale = 1e-3  # the paper's reward r = exp(-0.001 tau*)
+    tau = np.array([np.nan, 240.0, 250.0, 190.0, np.nan, 200.0])
+    failed = np.array([True, False, False, False, True, False])
+    reward = np.where(failed, 0.0, np.exp(-scale * np.nan_to_num(tau)))
+    best = fig7.best_tau_so_far(reward, failed, tau)
+    assert np.isnan(best[0])  # nothing but a failure yet
+    assert best[1:].tolist() == [240.0, 240.0, 190.0, 190.0, 190.0]
+
+
+def test_fig7_comparison_curves_all_reach_the_last_trial(tmp_path: Path) -> None:
+    import csv
+
+    fig7 = _fig7_study()
+    rng = np.random.default_rng(0)
+    rows = []
+    for method in fig7.METHODS:
+        for seed in range(2):
+            for trial in range(200):
+                failed = bool(rng.random() < 0.1)
+                tau = float(rng.uniform(187.0, 245.0))
+                rows.append(dict(part="comparison", case="rigid", optimizer=method, seed=seed,
+                                 trial=trial, reward=0.0 if failed else np.exp(-1e-3 * tau),
+                                 failed="true" if failed else "false",
+                                 tau_max=math.nan if failed else tau))
+    path = tmp_path / "fig7_trials.csv"
+    with open(path, "w", newline="", encoding="utf-8") as handle:
+        writer = csv.DictWriter(handle, fieldnames=fig7.COLUMNS, restval="0")
+        writer.writeheader()
+        writer.writerows(rows)
+    curves = fig7.comparison_curves(fig7._load(path))
+    assert set(curves) == set(fig7.METHODS)
+    figure = fig7.draw_comparison(curves, drive="test drive")
+    medians = [line for line in figure.axes[0].lines if line.get_linestyle() != "None"]
+    assert len(medians) == len(fig7.METHODS)
+    for line in medians:
+        x, y = line.get_xdata(), line.get_ydata()
+        assert x[-1] == 200 and np.isfinite(y[-1])  # every curve reaches trial 200
+        assert 187.0 <= y[-1] < 200.0  # tau* in N m, not a reward
+    labels = [t.get_text() for t in figure.legends[0].get_texts()]
+    assert all("at trial 200" in label for label in labels)
+
+
+def test_fig7_note_states_tau_star_in_newton_metres(tmp_path: Path) -> None:
+    import json
+
+    (tmp_path / "fig7").mkdir()
+    runs = [dict(part="comparison", optimizer=name, best=dict(reward=math.exp(-1e-3 * tau),
+                                                              tau_max=tau))
+            for name, tau in (("rlpf", 187.7), ("rlpf", 188.1), ("random", 190.1),
+                              ("power", 187.9), ("cmaes", 187.8))]
+    (tmp_path / "fig7" / "fig7_runs.json").write_text(json.dumps(dict(runs=runs)))
+    text = " ".join(summary.section_notes("fig7", tmp_path))
+    assert "rlpf 187.9 N m, random 190.1 N m, power 187.9 N m, cmaes 187.8 N m" in text
+    assert "0.82" not in text  # no reward differences in the sentence
+
+
+def test_drive_current_legend_leaves_the_clamp_band_clear() -> None:
+    import importlib
+
+    from drake_hopleg.scenario import CASES, load_scenario
+    from drake_hopleg.trial.safety import DRIVES
+
+    drive = importlib.import_module("drake_hopleg.studies.drive_limits")
+    configs = {(case, d.name): d.applied_to(load_scenario(case)) for case in CASES
+               for d in DRIVES}
+    t = np.linspace(0.0, 0.3, 301)
+    # A current that sits on the clamp at -17.9 A from 150 to 200 ms (the band the old legend
+    # covered, lower right).
+    clamped = np.where((t > 0.15) & (t < 0.2), -17.9, -5.0 * np.sin(20 * t))
+    landings = [dict(case=case, drive=d.name, reflex=name, series=dict(time=t, current=clamped))
+                for case in CASES for d in DRIVES for name in ("no reflex", "Fig. 7 reflex")]
+    figure = drive.draw(landings, configs)
+    assert all(axis.get_legend() is None for axis in figure.axes)
+    (legend,) = figure.legends
+    figure.canvas.draw()
+    box = legend.get_window_extent()
+    for axis in figure.axes:
+        assert not box.overlaps(axis.get_window_extent())
+    # One colour per reflex, the same in every panel.
+    colours = {(line.get_label(), line.get_color()) for axis in figure.axes
+               for line in axis.lines if not line.get_label().startswith(("_", "current"))}
+    assert len(colours) == 2
+    assert [t.get_text() for t in legend.get_texts()] == ["no reflex", "Fig. 7 reflex",
+                                                          "current limit"]

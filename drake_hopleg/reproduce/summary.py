@@ -341,15 +341,21 @@ def _section_notes(stage: str, out: Path) -> list[str]:
         others = {k: v for k, v in medians.items() if k != "rlpf"}
         best_other = max(others, key=others.get) if others else None
         n = h["optimizer_seeds"]
-        text = [f"Fig. 7's companion compares the median best reward over "
-                f"{n} seed{'s' if n != 1 else ''} on the rigid leg: "
-                + ", ".join(f"{k} {v:.4f}" for k, v in medians.items()) + "."]
+        taus: dict[str, list[float]] = {}
+        for run in (_read_json(folder / "fig7_runs.json") or {}).get("runs", []):
+            tau = _float(run["best"].get("tau_max"))
+            if run["part"] == "comparison" and math.isfinite(tau):
+                taus.setdefault(run["optimizer"], []).append(tau)
+        text = [f"Fig. 7's companion compares the median best tau* (the peak link torque of "
+                f"each run's best trial) over {n} seed{'s' if n != 1 else ''} on the rigid "
+                "leg: " + ", ".join(f"{k} {statistics.median(v):.1f} N m"
+                                    for k, v in taus.items()) + "."] if taus else []
         if best_other is not None:
             better = medians["rlpf"] > others[best_other] + OPTIMIZER_MARGIN
             text.append(
                 f"RLPF is {'better than' if better else 'no better than'} the best baseline "
                 f"({best_other}) by the rule of this report (a median gain above "
-                f"{OPTIMIZER_MARGIN} in reward).")
+                f"{OPTIMIZER_MARGIN} in reward, about 5 N m of tau*).")
         return text
     if stage == "fig8_9":
         meta = _read_json(folder / "landings.json")
