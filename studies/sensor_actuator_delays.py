@@ -53,16 +53,25 @@ def plot(data: dict, out: Path) -> list[Path]:
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.3), sharey=True)
     colors = {"compliant": "tab:blue", "rigid": "tab:orange"}
     for ax, kind in zip(axes, KINDS, strict=True):
-        for case in data["cases"]:
+        for index, case in enumerate(data["cases"]):
             rows = [r for r in data["rows"] if r["case"] == case and r["kind"] == kind]
             d = [r["delay_ms"] for r in rows]
             fixed = [math.nan if r["failed_fixed"] else r["tau_fixed"] for r in rows]
             none = [math.nan if r["failed_none"] else r["tau_none"] for r in rows]
             ax.plot(d, fixed, "-o", color=colors.get(case), label=f"{case}, fixed reflex")
             ax.plot(d, none, ":s", color=colors.get(case), label=f"{case}, no reflex")
-            bad = [(r["delay_ms"], r["tau_fixed"]) for r in rows if r["failed_fixed"]]
-            if bad:
-                ax.plot(*zip(*bad, strict=True), "x", color="k", ms=9)
+            top = 0.98 - 0.08 * index  # the case's height on the top edge, axes units
+            for kind_key, marker_y in (("fixed", top), ("none", top - 0.04)):
+                # A failed trial at its tau* when it has one, else on the top edge of the axis.
+                for r in rows:
+                    if not r[f"failed_{kind_key}"]:
+                        continue
+                    tau = r[f"tau_{kind_key}"]
+                    finite = tau is not None and math.isfinite(tau)
+                    ax.plot([r["delay_ms"]], [tau if finite else marker_y], "x",
+                            color=colors.get(case), ms=9, mew=2, clip_on=False,
+                            transform=ax.transData if finite else ax.get_xaxis_transform(),
+                            label=f"{case}, failed trial")
             re = [(r["delay_ms"], r["tau_relearned"]) for r in rows
                   if r["tau_relearned"] is not None and math.isfinite(r["tau_relearned"])]
             if re:
@@ -74,9 +83,12 @@ def plot(data: dict, out: Path) -> list[Path]:
         ax.set_title(f"{kind} delay")
         ax.grid(alpha=0.3)
     axes[0].set_ylabel("peak link torque τ* [N m]")
-    axes[0].legend(fontsize=7)
+    for ax in axes:  # one legend entry per label (a failure marker is drawn per trial)
+        handles = dict(zip(*reversed(ax.get_legend_handles_labels()), strict=True))
+        if ax is axes[0] or any("failed" in label for label in handles):
+            ax.legend(handles.values(), handles.keys(), fontsize=7)
     fig.suptitle("Sensor and actuator delays (beyond the paper; reflex learned at zero delay, "
-                 "fixed; x = failed trial)")
+                 "fixed)\nx = failed trial, at its τ* or near the top edge when it has none")
     return study.finish_figure(fig, out, STEM, dpi=130)
 
 

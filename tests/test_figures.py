@@ -228,3 +228,59 @@ def test_drive_current_legend_leaves_the_clamp_band_clear() -> None:
     assert len(colours) == 2
     assert [t.get_text() for t in legend.get_texts()] == ["no reflex", "Fig. 7 reflex",
                                                           "current limit"]
+
+
+def test_delays_figure_draws_every_failed_trial(tmp_path: Path, monkeypatch) -> None:
+    import importlib
+
+    from drake_hopleg.cli import study
+
+    delays = importlib.import_module("drake_hopleg.studies.sensor_actuator_delays")
+    captured = []
+    monkeypatch.setattr(study, "finish_figure",
+                        lambda fig, out, stem, **kw: captured.append(fig) or [])
+    rows = []
+    for kind in delays.KINDS:
+        for delay in (0.0, 10.0, 20.0):
+            failed = delay == 20.0
+            rows.append(dict(case="compliant", kind=kind, delay_ms=delay,
+                             tau_fixed=None if failed else 110.0 + delay,
+                             failed_fixed=failed, tau_none=180.0 if kind == "sensing" else 250.0,
+                             failed_none=failed and kind == "actuation",
+                             tau_relearned=None))
+    delays.plot(dict(cases=["compliant"], rows=rows, link_torque_limit=123.0), tmp_path)
+    (figure,) = captured
+    sensing, actuation = figure.axes
+
+    def failures(axis):
+        return [(line.get_xdata()[0], line.get_ydata()[0]) for line in axis.lines
+                if line.get_marker() == "x"]
+    # The failed fixed-reflex trial has no tau*: drawn near the top edge (y = 0.98 in axes units);
+    # the failed no-reflex trial at its tau* (250 N m).
+    assert failures(sensing) == [(20.0, 0.98)]
+    assert sorted(failures(actuation)) == [(20.0, 0.98), (20.0, 250.0)]
+    assert "compliant, failed trial" in [t.get_text()
+                                         for t in actuation.get_legend().get_texts()]
+
+
+def test_robust_heldout_draws_the_link_limit_and_names_the_drive(tmp_path: Path,
+                                                                   monkeypatch) -> None:
+    from drake_hopleg import results as results_module
+    from drake_hopleg.robust import stage
+    from drake_hopleg.trial.safety import ANSWER_DRIVE
+
+    captured = []
+    monkeypatch.setattr(results_module, "save_figure",
+                        lambda fig, out, stem, **kw: captured.append(fig) or [])
+    outcome = {name: dict(tau_max=100.0 + 10 * k, failed=False)
+               for k, name in enumerate(stage.HELDOUT_STRATEGIES)}
+    data = dict(heldout_outcomes={"compliant": [outcome, outcome]},
+                envelope_heights={"compliant": [{"none": dict(safe_height=0.08)}]},
+                envelope={"compliant": {"strategies": {"none": {}}}})
+    stage.plot_results(tmp_path, data)
+    (figure,) = captured
+    left = figure.axes[0]
+    limits = [line for line in left.lines if line.get_label().startswith("link torque limit")]
+    assert len(limits) == 1 and limits[0].get_ydata()[0] == pytest.approx(123.0)
+    assert "123 N m" in limits[0].get_label()
+    assert ANSWER_DRIVE.name in figure._suptitle.get_text()

@@ -323,6 +323,10 @@ def plot_results(out: str | Path, results: Mapping[str, Any]) -> None:
     left.set_xticks(range(1, len(labels) + 1), labels, rotation=90, fontsize=7)
     left.set_ylabel("tau* on held-out models [N m] (whiskers 10-90 %)")
     left.set_title("Held-out models: peak link torque")
+    drive = _scenario(CASES[0], "time")  # every drop of the stage runs on this drive
+    limit = drive.safety.link_torque_limit
+    left.axhline(limit, color="tab:red", ls="--", lw=1, label=f"link torque limit {limit:g} N m")
+    left.legend(fontsize=7, loc="upper right")
     data, labels = [], []
     for case, heights in results["envelope_heights"].items():
         for name in _ordered(results["envelope"][case]["strategies"]):
@@ -332,6 +336,8 @@ def plot_results(out: str | Path, results: Mapping[str, Any]) -> None:
     right.set_xticks(range(1, len(labels) + 1), labels, rotation=90, fontsize=7)
     right.set_ylabel("max safe drop height [cm] (whiskers 5-95 %)")
     right.set_title("Envelope under uncertainty (current clamp on)")
+    fig.suptitle(f"Beyond the paper: the reflexes under model uncertainty; {drive_label(drive)}",
+                 fontsize=10)
     fig.tight_layout()
     save_figure(fig, Path(out), "robust_heldout")
     plt.close(fig)
