@@ -284,3 +284,37 @@ def test_robust_heldout_draws_the_link_limit_and_names_the_drive(tmp_path: Path,
     assert len(limits) == 1 and limits[0].get_ydata()[0] == pytest.approx(123.0)
     assert "123 N m" in limits[0].get_label()
     assert ANSWER_DRIVE.name in figure._suptitle.get_text()
+
+
+def test_diagram_overview_shows_the_paper_blocks_with_named_ports() -> None:
+    from drake_hopleg.diagram import make_drop_diagram
+    from drake_hopleg.reproduce.builtins import OVERVIEW_BLOCKS, overview_dot
+    from drake_hopleg.scenario import load_scenario
+
+    diagram, _ = make_drop_diagram(load_scenario("compliant"))
+    text = overview_dot(diagram)
+    for name in OVERVIEW_BLOCKS:
+        assert f"  {name} [label=<" in text
+    # The signal path of the paper's Fig. 2, port to port, and a selector drawn as its edge.
+    for edge in ("reflex:out_knee_reference_offset:e -> impedance_controller:in_knee_reference_"
+                 "offset:w", "impedance_controller:out_voltage:e -> dc_motor:in_voltage:w",
+                 "transmission_torques:out_link_torque:e -> plant:in_actuation:w",
+                 'plant:out_state:e -> impedance_controller:in_knee_state:w [label="knee_state"'):
+        assert edge in text, edge
+    # What the full graph has and the overview leaves out.
+    for hidden in ("scene_graph", "drop_recorder", "_selector", "geometry_pose"):
+        assert hidden not in text
+
+
+def test_report_draws_the_overview_and_links_the_full_graph(tmp_path: Path) -> None:
+    from drake_hopleg.reproduce.report import diagram_section
+
+    full = tmp_path / "drop_diagram.svg"
+    full.write_text('<svg width="4071pt" height="694pt" viewBox="0 0 4071 694"></svg>')
+    overview = tmp_path / "drop_overview.svg"
+    overview.write_text('<svg width="1539pt" height="482pt"></svg>')
+    text = "\n".join(diagram_section({full: "diagram/drop_diagram.svg",
+                                      overview: "diagram/drop_overview.svg"}))
+    assert "![drop diagram overview](diagram/drop_overview.svg)" in text
+    assert "4071 x 694 pt): [drop_diagram.svg](diagram/drop_diagram.svg)" in text
+    assert "![drop diagram](diagram/drop_diagram.svg)" not in text

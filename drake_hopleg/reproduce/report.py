@@ -147,9 +147,7 @@ def build_report(outcomes: dict[str, StageOutcome], *, out: Path, quick: bool,
                 lines += [f"![{path.stem}]({link})", "",
                           f"`{link}`{extra}" + (f" ({short})" if short else ""), ""]
         if stage.builtin == "diagram":
-            for path, link in zip(files, rel, strict=True):
-                if path.suffix == ".svg":
-                    lines += [f"![drop diagram]({link})", ""]
+            lines += diagram_section(dict(zip(files, rel, strict=True)))
         htmls = [(p, r) for p, r in zip(files, rel, strict=True) if p.suffix == ".html"]
         if htmls:
             lines += ["Playbacks (self-contained HTML, open in a browser; they play at 0.1x):",
@@ -167,6 +165,33 @@ def build_report(outcomes: dict[str, StageOutcome], *, out: Path, quick: bool,
 
     lines += ["## Parameters", "", parameter_markdown(), ""]
     return "\n".join(lines)
+
+
+def _svg_size(path: Path) -> str:
+    """ "4071 x 694 pt" from an SVG's width and height attributes ("" when absent)."""
+    match = re.search(r'<svg[^>]*?width="([\d.]+)pt"[^>]*?height="([\d.]+)pt"',
+                      path.read_text(encoding="utf-8", errors="replace")[:4000], re.DOTALL)
+    return f"{float(match[1]):.0f} x {float(match[2]):.0f} pt" if match else ""
+
+
+def diagram_section(links: Mapping[Path, str]) -> list[str]:
+    """The diagram stage's lines: the overview drawn (the paper's four blocks and the plant with
+    their named ports), the full graph linked (it is several thousand points wide)."""
+    by_name = {path.name: (path, link) for path, link in links.items()}
+    lines = []
+    if "drop_overview.svg" in by_name:
+        lines += ["Overview: the paper's blocks (bold: reflex, impedance controller, DC motor, "
+                  "series-elastic transmission) and the plant, with the small algebraic blocks "
+                  "between them; every named port that connects them; solid = the signal path, "
+                  "dashed = feedback; the selectors are drawn as the edges they route, SceneGraph "
+                  "and the logger are left out.", "",
+                  f"![drop diagram overview]({by_name['drop_overview.svg'][1]})", ""]
+    if "drop_diagram.svg" in by_name:
+        path, link = by_name["drop_diagram.svg"]
+        size = _svg_size(path)
+        lines += ["The full diagram, every system and port (`GetGraphvizString`"
+                  + (f", {size}" if size else "") + f"): [drop_diagram.svg]({link}).", ""]
+    return lines
 
 
 _STYLE = ("body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;"
