@@ -120,6 +120,12 @@ class DropMetrics:
     current_bound: float = math.nan  # the largest current the drive can carry [A]
     limit_reversals: int = 0  # voltage reversals between its limits in the quiet part [-]
     settle_rms_knee_velocity: float = math.nan  # over the last SETTLE_WINDOW; nan: too short
+    # The foot on the ground after impact (`foot_traction`).  foot_slip above is the foot's whole
+    # x travel, flight phases of a bounce included; ground_slip is its travel while in contact.
+    peak_tangential_grf: float = math.nan  # max |F_x| after impact [N]
+    peak_friction_ratio: float = math.nan  # max |F_x| / (mu F_z) in contact [-]; 1: sliding
+    ground_slip: float = math.nan  # x travel of the foot while in contact [m]
+    sliding_time: float = math.nan  # time in contact on the friction cone (SLIDING_RATIO) [s]
 
     def as_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -204,7 +210,41 @@ def compute_metrics(series: DropTimeSeries, config: Scenario, *,
         other_contact=other_contact, reward=reward, failed=failed, reason="; ".join(reasons),
         touchdown_grf=touchdown, sampled_peak_grf=sampled_peak,
         fidelity=config.simulation.fidelity,
+        **foot_traction(series, config, impact),
         **(physics.as_metrics() if physics is not None else {}))
+
+
+# The foot slides (Coulomb) where |F_x| reaches SLIDING_RATIO of mu F_z; the ratio is taken where
+# the normal force is at least FRICTION_MIN_NORMAL [N] (near lift-off both forces vanish and
+# their ratio is noise).  A sticking foot still creeps a little (SAP's regularized friction:
+# about 1 mm over a landing), which ground_slip includes.
+SLIDING_RATIO = 0.99
+FRICTION_MIN_NORMAL = 10.0
+
+
+def foot_traction(series: DropTimeSeries, config: Scenario, impact: float) -> dict[str, float]:
+    """The foot's traction after `impact` [s] (NaN without an impact): the peak tangential
+    force |F_x| [N]; the peak friction ratio |F_x| / (mu F_z) [-] (1 = on the Coulomb cone);
+    the foot's x travel while in contact, the sum of |dx| over consecutive contact samples [m];
+    and the time in contact on the cone (ratio >= SLIDING_RATIO) [s]."""
+    t = series.time
+    if not math.isfinite(impact) or t.size < 2:
+        return dict(peak_tangential_grf=math.nan, peak_friction_ratio=math.nan,
+                    ground_slip=math.nan, sliding_time=math.nan)
+    after = t >= impact
+    f_t, f_n = np.abs(series.grf_tangential), series.grf_normal
+    mu = config.ground.friction
+    loaded = after & (f_n >= FRICTION_MIN_NORMAL)
+    ratio = np.zeros_like(f_n)
+    if mu > 0:
+        ratio[loaded] = f_t[loaded] / (mu * f_n[loaded])
+    contact = after & (f_n > CONTACT_FORCE_THRESHOLD)
+    both = contact[1:] & contact[:-1]
+    step = np.diff(t, append=t[-1])
+    return dict(peak_tangential_grf=float(np.max(f_t[after])),
+                peak_friction_ratio=float(np.max(ratio)) if mu > 0 else math.nan,
+                ground_slip=float(np.sum(np.abs(np.diff(series.foot_x))[both])),
+                sliding_time=float(np.sum(step[loaded & (ratio >= SLIDING_RATIO)])))
 
 
 @dataclass(frozen=True)
