@@ -12,6 +12,11 @@ closed-form value at touchdown, D v0 (the force jumps to it the instant the foot
 decays within about a millisecond, so no sampled series holds it).  The impact (first
 touchdown) is marked.  Every title quotes only what its panel shows.
 
+Per landing, landings.json also holds the foot's traction (`drake_hopleg.trial.metrics.
+foot_traction`: the foot's x travel, in contact and in all, the peak tangential force, the peak
+|F_t| / (mu F_n) and the time on the friction cone) and the same landing with the foot held
+(ground friction HELD_FRICTION: it cannot slide), whose tau* says whether the slip matters.
+
 The reflexes are read from --reflex-dir (best_reflex_compliant.yaml, best_reflex_rigid.yaml,
 e.g. written by fig7_learning_convergence) or learned here with RLPF (500 trials; --quick: 24).
 The figures keep the paper's unlimited drive (the drive rule,
@@ -22,6 +27,7 @@ landings.json.  The reflexes used are saved as YAML, the time series (NPZ) and m
 
 from __future__ import annotations
 
+import copy
 import sys
 import time
 from collections.abc import Sequence
@@ -42,7 +48,11 @@ from drake_hopleg.trial.simulate import simulate_drop
 FIGURE = {"compliant": 8, "rigid": 9}
 RUNS = ("best", "none")
 FIELDS = ("time", "reflex", "pulse", "motor_velocity", "knee_velocity", "knee_angle",
-          "link_torque", "motor_torque_reflected", "grf_normal", "grf_tangential")
+          "link_torque", "motor_torque_reflected", "grf_normal", "grf_tangential", "foot_x")
+# Does the foot's slip matter?  Each landing is simulated again with this ground friction (the
+# largest the scenario allows, 11 times the paper's): the foot cannot slide, and the change of
+# tau* is what sliding did to it.
+HELD_FRICTION = 10.0
 
 
 def simulate_case(case: str, config, reflex: Reflex) -> dict:
@@ -59,6 +69,10 @@ def simulate_case(case: str, config, reflex: Reflex) -> dict:
         arrays[f"{case}_{run}_close_up_grf_normal"] = close.grf_normal
         metrics[run] = metrics_dict(result.metrics)
         metrics[run]["grf"] = grf_record(result.metrics, close.grf_normal)
+        held = copy.deepcopy(trial)
+        held.ground.friction = HELD_FRICTION
+        held_metrics = simulate_drop(held).metrics
+        metrics[run]["foot_held"] = metrics_dict(held_metrics) | dict(friction=HELD_FRICTION)
     return dict(arrays=arrays, metrics=metrics)
 
 
@@ -206,6 +220,14 @@ def run(argv: Sequence[str] | None = None) -> dict[str, Path]:
                 **drive_record(config))
             m = result["metrics"]
             none, best = m["none"]["grf"], m["best"]["grf"]
+            for run in RUNS:
+                foot, held = m[run], m[run]["foot_held"]
+                print(f"  {run}: foot x travel {100 * foot['foot_slip']:.1f} cm, "
+                      f"{1e3 * foot['ground_slip']:.1f} mm of it in contact; peak F_t "
+                      f"{foot['peak_tangential_grf']:.0f} N, max F_t/(mu F_n) "
+                      f"{foot['peak_friction_ratio']:.2f}, on the cone "
+                      f"{1e3 * foot['sliding_time']:.0f} ms; foot held (mu {HELD_FRICTION:g}): "
+                      f"tau* {held['peak_link_torque']:.1f} N m")
             print(f"{case}: reflex {reflex.reflex.describe()} ({reflex.source}); tau* "
                   f"{m['none']['peak_link_torque']:.1f} -> {m['best']['peak_link_torque']:.1f} "
                   f"N m; GRF simulated peak (1 ms samples) {none['simulated_peak']:.0f} -> "

@@ -224,6 +224,11 @@ def test_fig8_fig9_study_with_given_reflexes(tmp_path: Path, reflex_dir: Path) -
         assert forces["simulated_peak"] < forces["close_up_peak"] < forces["touchdown_closed_form"]
         assert forces["touchdown_closed_form"] == pytest.approx(1000 * math.sqrt(2 * 9.81 * 0.2),
                                                                 rel=0.03)
+    for case in ("compliant", "rigid"):  # the foot: traction, and the landing with it held
+        landing = meta["cases"][case]["metrics"]["none"]
+        assert landing["foot_held"]["friction"] == module.HELD_FRICTION
+        assert 0.0 <= landing["ground_slip"] and 0.0 < landing["peak_friction_ratio"] <= 1.0001
+        assert landing["peak_tangential_grf"] > 0.0
     with np.load(out / "landings.npz") as data:
         step = np.diff(data["rigid_none_close_up_time"])
         assert step == pytest.approx(1e-4)

@@ -318,3 +318,18 @@ def test_report_draws_the_overview_and_links_the_full_graph(tmp_path: Path) -> N
     assert "![drop diagram overview](diagram/drop_overview.svg)" in text
     assert "4071 x 694 pt): [drop_diagram.svg](diagram/drop_diagram.svg)" in text
     assert "![drop diagram](diagram/drop_diagram.svg)" not in text
+
+
+def test_foot_sentence_says_where_the_foot_went_and_whether_it_matters() -> None:
+    landing = dict(foot_slip=0.049, ground_slip=0.0014, peak_tangential_grf=1325.0,
+                   peak_friction_ratio=1.0, sliding_time=0.001, peak_link_torque=187.5,
+                   foot_held=dict(friction=10.0, peak_link_torque=187.6))
+    text = summary.foot_sentence("rigid", "best", landing)
+    assert "rigid, with the reflex: after the impact the foot moves up to 4.9 cm along x" in text
+    assert "in contact only 1.4 mm (the rest in the air" in text
+    assert "peaks at 1325 N and |F_t| / (mu F_n) at 1.00, on the cone (sliding) for 1 ms" in text
+    assert "tau* is 187.6 N m (+0.1): the slip does not matter" in text
+    landing["foot_held"]["peak_link_torque"] = 195.0
+    landing["sliding_time"] = 0.0
+    text = summary.foot_sentence("rigid", "none", landing)
+    assert "never on the cone" in text and "(+7.5): the slip matters." in text

@@ -331,6 +331,34 @@ def section_notes(stage: str, out: Path) -> list[str]:
     return notes
 
 
+# Below this change of tau* [N m] holding the foot (no sliding) leaves the landing as it was.
+FOOT_TAU_TOLERANCE = 1.0
+
+
+def foot_sentence(case: str, run: str, m: Mapping[str, Any]) -> str:
+    """Where the foot went in one landing of the Figs. 8/9 stage and whether it matters: its x
+    travel in all and in contact, the tangential force against the friction cone, and tau* with
+    the foot held (`fig8_fig9_landings.HELD_FRICTION`)."""
+    held = m["foot_held"]
+    change = _float(held["peak_link_torque"]) - _float(m["peak_link_torque"])
+    ratio = _float(m.get("peak_friction_ratio"))
+    cone = _float(m.get("sliding_time"))
+    matters = abs(change) >= FOOT_TAU_TOLERANCE
+    travel, on_ground = _float(m["foot_slip"]), _float(m.get("ground_slip"))
+    return (f"{case}, {'with the reflex' if run == 'best' else 'no reflex'}: after the impact "
+            f"the foot moves up to {100 * travel:.1f} cm along x, in contact only "
+            f"{1e3 * on_ground:.1f} mm"
+            + (" (the rest in the air, between bounces)" if on_ground < 0.5 * travel else "")
+            + f"; the tangential force peaks at {_float(m.get('peak_tangential_grf')):.0f} N "
+            f"and |F_t| / (mu F_n) at {ratio:.2f}"
+            + (f", on the cone (sliding) for {1e3 * cone:.0f} ms" if cone > 0 else
+               ", never on the cone (the foot sticks)")
+            + f". With the foot held (mu = {held['friction']:g}) tau* is "
+            f"{_float(held['peak_link_torque']):.1f} N m ({change:+.1f}): the slip "
+            + ("matters." if matters else
+               f"does not matter (below {FOOT_TAU_TOLERANCE:g} N m)."))
+
+
 def _section_notes(stage: str, out: Path) -> list[str]:
     folder = Path(out) / stage
     if stage == "fig7":
@@ -371,6 +399,8 @@ def _section_notes(stage: str, out: Path) -> list[str]:
                 f"{m['best']['peak_motor_torque_reflected']:.0f} N m against "
                 f"{info['motor_torque_limit_at_link']:.0f} N m, on the "
                 f"{info.get('drive', 'unlimited')} drive.")
+            text += [foot_sentence(case, run, m[run]) for run in ("best", "none")
+                     if "foot_held" in m[run]]
         return text
     if stage == "drive":
         h = _drive(Path(out))
