@@ -326,10 +326,33 @@ def test_foot_sentence_says_where_the_foot_went_and_whether_it_matters() -> None
                    foot_held=dict(friction=10.0, peak_link_torque=187.6))
     text = summary.foot_sentence("rigid", "best", landing)
     assert "rigid, with the reflex: after the impact the foot moves up to 4.9 cm along x" in text
-    assert "in contact only 1.4 mm (the rest in the air" in text
+    assert "in contact 1.4 mm (the rest in the air" in text
     assert "peaks at 1325 N and |F_t| / (mu F_n) at 1.00, on the cone (sliding) for 1 ms" in text
     assert "tau* is 187.6 N m (+0.1): the slip does not matter" in text
     landing["foot_held"]["peak_link_torque"] = 195.0
     landing["sliding_time"] = 0.0
     text = summary.foot_sentence("rigid", "none", landing)
     assert "never on the cone" in text and "(+7.5): the slip matters." in text
+
+
+def test_prediction_note_says_both_legs(tmp_path: Path) -> None:
+    import json
+
+    rows = []
+    for case, timed, contact in (
+            ("compliant", (143.0, 110.0, 103.0, 108.0, 133.0), (121.0, 118.0, 103.0, 110.0, 115.0)),
+            ("rigid", (240.0, 225.0, 220.4, 222.0, 239.0), (221.0, 220.5, 220.4, 220.4, 221.0))):
+        for shift, t, c in zip((-20.0, -7.0, 0.0, 7.0, 20.0), timed, contact, strict=True):
+            rows.append(dict(case=case, shift_ms=shift, tau_timed=t, tau_learned_contact=c,
+                             tau_no_reflex=180.0 if case == "compliant" else 247.0,
+                             failed_timed=False, failed_learned_contact=False))
+    (tmp_path / "prediction").mkdir()
+    (tmp_path / "prediction" / "prediction_robustness.json").write_text(json.dumps(dict(
+        rows=rows, cases={c: dict(link_torque_limit=123.0) for c in ("compliant", "rigid")})))
+    compliant, rigid = summary.section_notes("prediction", tmp_path)
+    assert compliant.startswith("compliant: the learned timed reflex gives tau* 143 at -20")
+    assert "goes unsafe (above the 123 N m link limit) at -20 ms and +20 ms (143 and 133 N m)" \
+        in compliant
+    assert "the contact-triggered reflex stays <= 121 N m (inside the limit)" in compliant
+    assert rigid.startswith("rigid:") and "above the 123 N m link limit already at the" \
+        in rigid

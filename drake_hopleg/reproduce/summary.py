@@ -331,6 +331,32 @@ def section_notes(stage: str, out: Path) -> list[str]:
     return notes
 
 
+def prediction_sentence(case: str, rows: list[dict[str, Any]], limit: float) -> str:
+    """One leg of the prediction-robustness stage: the timed reflex's tau* at every impact
+    shift and where it crosses the link limit, against the contact-triggered reflex's worst."""
+    rows = sorted(rows, key=lambda r: r["shift_ms"])
+
+    def unsafe(key: str) -> list[dict[str, Any]]:
+        return [r for r in rows if r.get(f"failed_{key}") or _float(r[f"tau_{key}"]) > limit]
+
+    timed = ", ".join(f"{_float(r['tau_timed']):.0f} at {r['shift_ms']:+.0f}" for r in rows)
+    over = unsafe("timed")
+    contact = max(_float(r["tau_learned_contact"]) for r in rows)
+    none = [_float(r["tau_no_reflex"]) for r in rows]
+    if any(r["shift_ms"] == 0 for r in over):
+        verdict = f"it is above the {limit:g} N m link limit already at the predicted impact"
+    elif over:
+        verdict = (f"it goes unsafe (above the {limit:g} N m link limit) at "
+                   + " and ".join(f"{r['shift_ms']:+.0f} ms" for r in over) + " ("
+                   + " and ".join(f"{_float(r['tau_timed']):.0f}" for r in over) + " N m)")
+    else:
+        verdict = f"it stays inside the {limit:g} N m link limit at every shift"
+    return (f"{case}: the learned timed reflex gives tau* {timed} ms of misprediction (N m); "
+            f"{verdict}, while the contact-triggered reflex stays <= {contact:.0f} N m "
+            f"({'above' if unsafe('learned_contact') else 'inside'} the limit); no reflex: "
+            f"{min(none):.0f}-{max(none):.0f} N m.")
+
+
 # Below this change of tau* [N m] holding the foot (no sliding) leaves the landing as it was.
 FOOT_TAU_TOLERANCE = 1.0
 
@@ -346,7 +372,7 @@ def foot_sentence(case: str, run: str, m: Mapping[str, Any]) -> str:
     matters = abs(change) >= FOOT_TAU_TOLERANCE
     travel, on_ground = _float(m["foot_slip"]), _float(m.get("ground_slip"))
     return (f"{case}, {'with the reflex' if run == 'best' else 'no reflex'}: after the impact "
-            f"the foot moves up to {100 * travel:.1f} cm along x, in contact only "
+            f"the foot moves up to {100 * travel:.1f} cm along x, in contact "
             f"{1e3 * on_ground:.1f} mm"
             + (" (the rest in the air, between bounces)" if on_ground < 0.5 * travel else "")
             + f"; the tangential force peaks at {_float(m.get('peak_tangential_grf')):.0f} N "
@@ -415,11 +441,9 @@ def _section_notes(stage: str, out: Path) -> list[str]:
         rows = (data or {}).get("rows", [])
         if not rows:
             return []
-        worst = max(rows, key=lambda r: _float(r.get("tau_timed")))
-        return [f"A mispredicted impact time of {worst['shift_ms']:+.0f} ms is the worst for "
-                f"the timed reflex ({worst['case']}: tau* {worst['tau_timed']:.0f} N m, "
-                f"no reflex {worst['tau_no_reflex']:.0f}, contact-triggered "
-                f"{worst['tau_learned_contact']:.0f})."]
+        return [prediction_sentence(case, [r for r in rows if r["case"] == case],
+                                    _float(data["cases"][case].get("link_torque_limit")))
+                for case in data.get("cases", {}) if any(r["case"] == case for r in rows)]
     if stage in ("fig3", "fig4"):
         stem = ("fig3_stiffness_transmissibility" if stage == "fig3"
                 else "fig4_damping_transmissibility")
