@@ -356,3 +356,16 @@ def test_prediction_note_says_both_legs(tmp_path: Path) -> None:
     assert "the contact-triggered reflex stays <= 121 N m (inside the limit)" in compliant
     assert rigid.startswith("rigid:") and "above the 123 N m link limit already at the" \
         in rigid
+
+
+def test_cannot_say_names_the_unmeasured_numbers_and_the_robustness_study() -> None:
+    text = summary.cannot_say()
+    assert text.startswith(summary.CANNOT_SAY)
+    for part in ("N = 160 (", "D_h = 5 N m s/rad (", "Kp = 1000/2000 N m/rad (",
+                 "Kd = 10 N m s/rad", "the current limit = 17.9 A",
+                 "the link-torque limit = 123 N m (the CSD-25-160's limit for repeated peak torque",
+                 "momentary rating"):
+        assert part in text, part
+    # What the robustness study samples is read from its uncertainty model, not typed.
+    assert "`hopleg robust`" in text and "samples D_h; N, Kp," in text
+    assert text in summary.summary_markdown({})

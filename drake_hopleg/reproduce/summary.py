@@ -286,6 +286,56 @@ CANNOT_SAY = (
     "Kelvin-Voigt point-contact ground; the soft pad's stiffness and damping are assumptions; "
     "no measured data of the real leg enter (its transmissibility here is the model's); and "
     "the claims rest on one drop height.")
+# The numbers the verdict rests on that were never measured on this leg: (dotted Scenario field,
+# symbol, why it is what it is).
+UNMEASURED = (
+    ("transmission.gear_ratio", "N", "a catalogue ratio beside this motor"),
+    ("transmission.damping", "D_h", "chosen for a stable in-air knee loop"),
+    ("controller.position_stiffness", "Kp", "the paper's gains, not identified on a robot"),
+    ("controller.position_damping", "Kd", ""),
+    ("controller.torque_kp", "the torque loop's kp", ""),
+    ("controller.torque_ki", "ki", ""),
+    ("controller.current_limit", "the current limit", "peak torque / Kt"),
+    ("safety.link_torque_limit", "the link-torque limit",
+     "the CSD-25-160's limit for repeated peak torque, chosen for a leg that lands again and "
+     "again; the catalogue's momentary rating, for rare events, is higher, and a verdict "
+     "against it would be less strict"),
+)
+
+
+def _field_value(dotted: str) -> str:
+    """ "1000/2000 N m/rad": the value of a Scenario field in the compliant (and, when it
+    differs, the rigid) case, with its unit."""
+    import dataclasses
+
+    from drake_hopleg.scenario import load_scenario
+
+    group, name = dotted.split(".")
+    values = []
+    for case in CASES:
+        section = getattr(load_scenario(case), group)
+        values.append(f"{getattr(section, name):g}")
+        unit = next(f.metadata.get("unit", "") for f in dataclasses.fields(section)
+                    if f.name == name)
+    text = "/".join(dict.fromkeys(values))
+    return text + ("" if unit in ("", "-") else f" {unit}")
+
+
+def cannot_say() -> str:
+    """CANNOT_SAY, then the unmeasured numbers of UNMEASURED with their values (from the
+    scenarios) and which of them the robustness study samples (`robust/uncertainty.yaml`)."""
+    from drake_hopleg.robust.uncertainty import load_uncertainty
+
+    sampled = {p.field for p in load_uncertainty().parameters}
+    parts = [f"{symbol} = {_field_value(dotted)}" + (f" ({why})" if why else "")
+             for dotted, symbol, why in UNMEASURED]
+    inside = [symbol for dotted, symbol, _ in UNMEASURED if dotted in sampled]
+    fixed = [symbol for dotted, symbol, _ in UNMEASURED if dotted not in sampled]
+    return (CANNOT_SAY + " The verdict also rests on numbers nobody measured on this leg: "
+            + "; ".join(parts) + ". The robustness study (opt-in: `hopleg robust`, or the "
+            "stage `robust`; sensitivity indices and held-out robots) samples "
+            + (", ".join(inside) if inside else "none of them")
+            + (f"; {', '.join(fixed)} stay fixed there" if fixed else "") + ".")
 
 
 def summary_markdown(h: Mapping[str, Any], *, quick: bool = False) -> str:
@@ -297,7 +347,7 @@ def summary_markdown(h: Mapping[str, Any], *, quick: bool = False) -> str:
     answer = answer_sentences(h)
     lines += [" ".join(answer) if answer else "No answer: the claims stage has no results.",
               "", *headline_lines(h), "", h.get("drive_rule", DRIVE_RULE_TEXT), "",
-              CANNOT_SAY, ""]
+              cannot_say(), ""]
     return "\n".join(lines)
 
 
