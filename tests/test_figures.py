@@ -16,14 +16,14 @@ from drake_hopleg.analysis.bode_plots import (
     write_sweep_study,
 )
 from drake_hopleg.analysis.transmissibility import MassSpringDamper, frequency_grid_hz
-from drake_hopleg.reproduce import summary
+from drake_hopleg.reproduce import sentences, summary
 
 
 def test_from_to_says_unchanged_at_the_printed_precision() -> None:
-    assert summary.from_to(8.7412, 8.7399, fmt=".1f", unit=" dB") == "unchanged at 8.7 dB"
-    assert summary.from_to(4.9, 34.33, fmt=".1f", unit=" Hz") == "from 4.9 to 34.3 Hz"
+    assert sentences.from_to(8.7412, 8.7399, fmt=".1f", unit=" dB") == "unchanged at 8.7 dB"
+    assert sentences.from_to(4.9, 34.33, fmt=".1f", unit=" Hz") == "from 4.9 to 34.3 Hz"
     # 8.74 and 8.76 differ at one decimal: the sentence must show both ends.
-    assert summary.from_to(8.74, 8.76, fmt=".1f") == "from 8.7 to 8.8"
+    assert sentences.from_to(8.74, 8.76, fmt=".1f") == "from 8.7 to 8.8"
 
 
 def _sweep(tmp_path: Path, stage: str, cases: list[SweepCase]) -> Path:
@@ -324,14 +324,14 @@ def test_foot_sentence_says_where_the_foot_went_and_whether_it_matters() -> None
     landing = dict(foot_slip=0.049, ground_slip=0.0014, peak_tangential_grf=1325.0,
                    peak_friction_ratio=1.0, sliding_time=0.001, peak_link_torque=187.5,
                    foot_held=dict(friction=10.0, peak_link_torque=187.6))
-    text = summary.foot_sentence("rigid", "best", landing)
+    text = sentences.foot_sentence("rigid", "best", landing)
     assert "rigid, with the reflex: after the impact the foot moves up to 4.9 cm along x" in text
     assert "in contact 1.4 mm (the rest in the air" in text
     assert "peaks at 1325 N and |F_t| / (mu F_n) at 1.00, on the cone (sliding) for 1 ms" in text
     assert "tau* is 187.6 N m (+0.1): the slip does not matter" in text
     landing["foot_held"]["peak_link_torque"] = 195.0
     landing["sliding_time"] = 0.0
-    text = summary.foot_sentence("rigid", "none", landing)
+    text = sentences.foot_sentence("rigid", "none", landing)
     assert "never on the cone" in text and "(+7.5): the slip matters." in text
 
 
@@ -359,8 +359,8 @@ def test_prediction_note_says_both_legs(tmp_path: Path) -> None:
 
 
 def test_cannot_say_names_the_unmeasured_numbers_and_the_robustness_study() -> None:
-    text = summary.cannot_say()
-    assert text.startswith(summary.CANNOT_SAY)
+    text = sentences.cannot_say()
+    assert text.startswith(sentences.CANNOT_SAY)
     for part in ("N = 160 (", "D_h = 5 N m s/rad (", "Kp = 1000/2000 N m/rad (",
                  "Kd = 10 N m s/rad", "the current limit = 17.9 A",
                  "the link-torque limit = 123 N m (the CSD-25-160's limit for repeated peak torque",
