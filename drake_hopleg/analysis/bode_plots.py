@@ -257,7 +257,9 @@ def plot_bode(
         # Named where they are read: the table's phase and reaction-time columns.
         axis_phase.annotate(f"{f:g} Hz", xy=(f, 1.0), xycoords=("data", "axes fraction"),
                             xytext=(3, -3), textcoords="offset points", ha="left", va="top",
-                            fontsize="small", color="0.3")
+                            fontsize="small", color="0.3",
+                            bbox=dict(boxstyle="round,pad=0.15", fc="white", ec="none",
+                                      alpha=0.85))
     axis_magnitude.set_ylabel("magnitude |T| (dB)")
     axis_phase.set_ylabel("phase of T (deg, negative = lag)")
     axis_phase.set_xlabel("frequency (Hz)")
