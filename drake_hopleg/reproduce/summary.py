@@ -25,7 +25,8 @@ from pathlib import Path
 from typing import Any
 
 from drake_hopleg.claims.stats import PRACTICAL_REDUCTION, Spread
-from drake_hopleg.reproduce.sentences import (
+from drake_hopleg.reproduce.sentences import (  # CANNOT_SAY: kept importable from here
+    CANNOT_SAY,  # noqa: F401
     cannot_say,
     foot_sentence,
     from_to,
