@@ -326,7 +326,7 @@ def plot_results(out: str | Path, results: Mapping[str, Any]) -> None:
     drive = _scenario(CASES[0], "time")  # every drop of the stage runs on this drive
     limit = drive.safety.link_torque_limit
     left.axhline(limit, color="tab:red", ls="--", lw=1, label=f"link torque limit {limit:g} N m")
-    left.legend(fontsize=7, loc="upper right")
+    left.legend(fontsize=7, loc="upper left")
     data, labels = [], []
     for case, heights in results["envelope_heights"].items():
         for name in _ordered(results["envelope"][case]["strategies"]):
