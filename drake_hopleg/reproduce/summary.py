@@ -25,6 +25,14 @@ from pathlib import Path
 from typing import Any
 
 from drake_hopleg.claims.stats import PRACTICAL_REDUCTION, Spread
+from drake_hopleg.reproduce.sentences import (  # CANNOT_SAY: kept importable from here
+    CANNOT_SAY,  # noqa: F401
+    cannot_say,
+    foot_sentence,
+    from_to,
+    prediction_sentence,
+)
+from drake_hopleg.reproduce.sentences import number as _float
 from drake_hopleg.trial.safety import (
     ANSWER_DRIVE,
     DRIVE_RULE_TEXT,
@@ -55,13 +63,6 @@ def _read_csv(path: Path) -> list[dict[str, str]]:
             return list(csv.DictReader(handle))
     except OSError:
         return []
-
-
-def _float(text: Any) -> float:
-    try:
-        return float(text)
-    except (TypeError, ValueError):
-        return math.nan
 
 
 def _spread(values: list[float]) -> dict[str, float] | None:
@@ -274,13 +275,6 @@ def answer_sentences(h: Mapping[str, Any]) -> list[str]:
     return out
 
 
-CANNOT_SAY = (
-    "What the model cannot say: the leg is a planar model on a vertical slider with a "
-    "Kelvin-Voigt point-contact ground; the soft pad's stiffness and damping are assumptions; "
-    "no measured data of the real leg enter (its transmissibility here is the model's); and "
-    "the claims rest on one drop height.")
-
-
 def summary_markdown(h: Mapping[str, Any], *, quick: bool = False) -> str:
     """The report's opening section: the answer, the headline numbers, the drive rule and what
     the model cannot say."""
@@ -290,7 +284,7 @@ def summary_markdown(h: Mapping[str, Any], *, quick: bool = False) -> str:
     answer = answer_sentences(h)
     lines += [" ".join(answer) if answer else "No answer: the claims stage has no results.",
               "", *headline_lines(h), "", h.get("drive_rule", DRIVE_RULE_TEXT), "",
-              CANNOT_SAY, ""]
+              cannot_say(), ""]
     return "\n".join(lines)
 
 
@@ -334,15 +328,21 @@ def _section_notes(stage: str, out: Path) -> list[str]:
         others = {k: v for k, v in medians.items() if k != "rlpf"}
         best_other = max(others, key=others.get) if others else None
         n = h["optimizer_seeds"]
-        text = [f"Fig. 7's companion compares the median best reward over "
-                f"{n} seed{'s' if n != 1 else ''} on the rigid leg: "
-                + ", ".join(f"{k} {v:.4f}" for k, v in medians.items()) + "."]
+        taus: dict[str, list[float]] = {}
+        for run in (_read_json(folder / "fig7_runs.json") or {}).get("runs", []):
+            tau = _float(run["best"].get("tau_max"))
+            if run["part"] == "comparison" and math.isfinite(tau):
+                taus.setdefault(run["optimizer"], []).append(tau)
+        text = [f"Fig. 7's companion compares the median best tau* (the peak link torque of "
+                f"each run's best trial) over {n} seed{'s' if n != 1 else ''} on the rigid "
+                "leg: " + ", ".join(f"{k} {statistics.median(v):.1f} N m"
+                                    for k, v in taus.items()) + "."] if taus else []
         if best_other is not None:
             better = medians["rlpf"] > others[best_other] + OPTIMIZER_MARGIN
             text.append(
                 f"RLPF is {'better than' if better else 'no better than'} the best baseline "
                 f"({best_other}) by the rule of this report (a median gain above "
-                f"{OPTIMIZER_MARGIN} in reward).")
+                f"{OPTIMIZER_MARGIN} in reward, about 5 N m of tau*).")
         return text
     if stage == "fig8_9":
         meta = _read_json(folder / "landings.json")
@@ -358,6 +358,8 @@ def _section_notes(stage: str, out: Path) -> list[str]:
                 f"{m['best']['peak_motor_torque_reflected']:.0f} N m against "
                 f"{info['motor_torque_limit_at_link']:.0f} N m, on the "
                 f"{info.get('drive', 'unlimited')} drive.")
+            text += [foot_sentence(case, run, m[run]) for run in ("best", "none")
+                     if "foot_held" in m[run]]
         return text
     if stage == "drive":
         h = _drive(Path(out))
@@ -372,11 +374,9 @@ def _section_notes(stage: str, out: Path) -> list[str]:
         rows = (data or {}).get("rows", [])
         if not rows:
             return []
-        worst = max(rows, key=lambda r: _float(r.get("tau_timed")))
-        return [f"A mispredicted impact time of {worst['shift_ms']:+.0f} ms is the worst for "
-                f"the timed reflex ({worst['case']}: tau* {worst['tau_timed']:.0f} N m, "
-                f"no reflex {worst['tau_no_reflex']:.0f}, contact-triggered "
-                f"{worst['tau_learned_contact']:.0f})."]
+        return [prediction_sentence(case, [r for r in rows if r["case"] == case],
+                                    _float(data["cases"][case].get("link_torque_limit")))
+                for case in data.get("cases", {}) if any(r["case"] == case for r in rows)]
     if stage in ("fig3", "fig4"):
         stem = ("fig3_stiffness_transmissibility" if stage == "fig3"
                 else "fig4_damping_transmissibility")
@@ -387,14 +387,25 @@ def _section_notes(stage: str, out: Path) -> list[str]:
         lo, hi = min(table, key=lambda r: r[key]), max(table, key=lambda r: r[key])
         name = "stiffness k" if stage == "fig3" else "damping ratio"
         unit = " N/m" if stage == "fig3" else ""
-        return [f"Raising the {name} from {lo[key]:g}{unit} to {hi[key]:g}{unit} moves the "
-                f"resonance from {lo['peak_f_hz']:.1f} to {hi['peak_f_hz']:.1f} Hz (peak "
-                f"{lo['peak_magnitude_db']:.1f} to {hi['peak_magnitude_db']:.1f} dB) and the "
-                f"crossover |T| = 1 from {lo['crossover_f_hz']:.1f} to "
-                f"{hi['crossover_f_hz']:.1f} Hz: above the crossover the spring attenuates "
-                f"the impact.",
-                f"The reaction time at 10 Hz goes from {lo['reaction_time_ms_at_10hz']:.0f} to "
-                f"{hi['reaction_time_ms_at_10hz']:.0f} ms."]
+
+        def change(column: str, fmt: str, unit: str) -> str:
+            return from_to(_float(lo[column]), _float(hi[column]), fmt=fmt, unit=unit)
+
+        def moves(what: str, column: str) -> str:
+            text = change(column, ".1f", " Hz")
+            return f"{'leaves' if text.startswith('unchanged') else 'moves'} the {what} {text}"
+
+        reaction = change("reaction_time_ms_at_10hz", ".1f", " ms")
+        return [f"Raising the {name} from {lo[key]:g}{unit} to {hi[key]:g}{unit} "
+                f"{moves('resonance', 'peak_f_hz')} (peak "
+                f"{change('peak_magnitude_db', '.1f', ' dB')}) and "
+                f"{moves('crossover |T| = 1', 'crossover_f_hz')}: above the crossover the "
+                f"spring attenuates the impact.",
+                f"The reaction time at 10 Hz "
+                f"{reaction if reaction.startswith('unchanged') else 'goes ' + reaction}."]
+    if stage == "leg_transmissibility":
+        notes = (_read_json(folder / "leg_transmissibility.json") or {}).get("notes", [])
+        return [note for note in notes if "net foot force nearly vanishes" in note]
     if stage == "spectrum":
         verdicts = (_read_json(folder / "impact_spectrum_table.json") or {}).get("verdict", [])
         return [f"{v.split(':', 1)[0]}: {v.split('->', 1)[1].split('.', 1)[0].strip()}."
