@@ -67,6 +67,7 @@ def test_wheel_contains_and_loads_the_model(tmp_path, wheel):
         assert "drake_hopleg/urdf/package.xml" in names
         assert "drake_hopleg/studies/fig8_fig9_landings.py" in names
         assert "drake_hopleg/scenarios.yaml" in names
+        assert "drake_hopleg/data/measured-drops/recordings.yaml" in names
         modules = {n for n in names if n.endswith(".py")}
         sources = {f"drake_hopleg/{p.relative_to(ROOT / 'drake_hopleg').as_posix()}"
                    for p in (ROOT / "drake_hopleg").rglob("*.py")}

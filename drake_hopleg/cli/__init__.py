@@ -10,6 +10,7 @@
     hopleg explore    live explorer: sliders for the drop, the drive and the reflex
     hopleg reproduce  every study of the paper into one report
     hopleg robust     sensitivity, robust reflex, held-out comparison, envelope under uncertainty
+    hopleg identify   fit the model to recorded drop tests, with intervals and predictions
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "explore": ("drake_hopleg.cli.explore", "live explorer: sliders, drop, learn, save"),
     "reproduce": ("drake_hopleg.cli.reproduce", "run every study into one report"),
     "robust": ("drake_hopleg.cli.robust", "sensitivity, robust reflex, envelope under uncertainty"),
+    "identify": ("drake_hopleg.cli.identify", "fit the model to recorded drop tests"),
 }
 
 

@@ -53,6 +53,8 @@ class Stage:
         default: run when ``--stages`` is not given; an opt-in stage (False) runs only when
             named, and the report says how to run it.
         opt_in_note: for an opt-in stage, what it costs (for the report).
+        data_dirs: folders of the shipped data (``data/NAME`` of the checkout, or
+            ``drake_hopleg/data/NAME`` of a wheel) whose files enter its settings hash.
     """
 
     name: str
@@ -69,6 +71,7 @@ class Stage:
     weight: float = 1.0
     default: bool = True
     opt_in_note: str = ""
+    data_dirs: tuple[str, ...] = ()
 
     def args(self, quick: bool) -> list[str]:
         """The arguments after ``--out DIR``."""
@@ -119,6 +122,10 @@ STAGES: tuple[Stage, ...] = (
     Stage("playback", "Meshcat playbacks of the drops (HTML)", builtin="playback",
           outputs=("*.html",), after=("fig7", "fig8_9")),
     Stage("diagram", "The drop diagram", builtin="diagram", outputs=("drop_diagram.svg",)),
+    Stage("identify", "Identification of the recorded leg: fit, intervals, what it changes",
+          module="drake_hopleg.studies.identify_leg",
+          outputs=("report.md", "identification.json", "identified.yaml", "overlay_*.png"),
+          takes_workers=True, weight=4.0, data_dirs=("measured-drops",)),
     Stage("robust", "Beyond the paper: sensitivity to model uncertainty and a robust reflex",
           module="drake_hopleg.studies.robust_reflex",
           outputs=("summary.md", "robust.json", "sensitivity/summary.md"), takes_workers=True,
@@ -129,6 +136,13 @@ STAGES: tuple[Stage, ...] = (
 DEFAULT_STAGES = tuple(stage for stage in STAGES if stage.default)
 STAGE_NAMES = tuple(stage.name for stage in STAGES)
 STAGE_BY_NAME = {stage.name: stage for stage in STAGES}
+
+
+def data_dir(name: str) -> Path:
+    """A folder of the shipped data: ``data/NAME`` of a source checkout, else the wheel's
+    ``drake_hopleg/data/NAME``."""
+    checkout = REPO_DIR / "data" / name
+    return checkout if checkout.is_dir() else PACKAGE_DIR / "data" / name
 
 
 def study_file(stage: Stage, studies: Path | None = None) -> Path | None:
@@ -199,6 +213,10 @@ def stage_inputs(stage: Stage, out: Path, studies: Path | None = None) -> dict[s
         if stage.reflex_from is not None:
             for path in sorted((out / stage.reflex_from).glob("best_reflex*.yaml")):
                 inputs[path.relative_to(out).as_posix()] = _sha256_file(path)
+        for name in stage.data_dirs:
+            folder = data_dir(name)
+            for path in sorted(p for p in folder.glob("*") if p.is_file()):
+                inputs[f"data/{name}/{path.name}"] = _sha256_file(path)
         for _option, source in stage.dirs_from:
             for pattern in ("best_reflex*.yaml", "evidence.json"):
                 for path in sorted((out / source).glob(pattern)):

@@ -364,6 +364,8 @@ def _section_notes(stage: str, out: Path) -> list[str]:
         return [line.removeprefix("- ") for line in headline_lines(
             {k: v for k, v in h.items() if k.endswith("margins") or k == "drive_feasible"
              or k.endswith("safe_seeds")})]
+    if stage == "identify":
+        return list((_read_json(folder / "identification.json") or {}).get("summary", []))
     if stage == "claims":
         h = _claims(Path(out))
         return [line.removeprefix("- ") for line in headline_lines(h) if "verdicts" in line]

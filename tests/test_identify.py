@@ -1,0 +1,191 @@
+"""Identification from recorded drops: the reader's checks, recovery of known parameters from
+the project's own synthetic recordings (noise-free to tight tolerance, the nominal model's own
+data to the nominal values, and the coverage of the intervals over noise seeds), and the
+outputs (the overlay that --config accepts, strict JSON, nothing written on bad input)."""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+import subprocess
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from drake_hopleg.identify.fit import Problem, fit
+from drake_hopleg.identify.model import DropModel, to_log
+from drake_hopleg.identify.recordings import (
+    RecordingError,
+    quantization_step,
+    read_recordings,
+    shipped_data_dir,
+)
+from drake_hopleg.identify.synthetic import simulated_recordings
+from drake_hopleg.identify.uncertainty import uncertainty_of
+
+DATA = shipped_data_dir()
+FIELDS = ("transmission.stiffness", "ground.damping")
+TRUTH = np.array([1000.0, 700.0])  # N m/rad, N s/m: a leg that differs from the nominal
+
+
+def _short(recordings, names=("drop_h20", "drop_h20_reflex"), until=0.32):
+    """A few recordings cut at `until` [s] (the landing and its first rebound): small fits."""
+    kept = []
+    for r in recordings.recordings:
+        if r.name in names:
+            keep = r.time <= until + 1e-9
+            kept.append(replace(r, columns={k: v[keep] for k, v in r.columns.items()}))
+    return replace(recordings, recordings=tuple(kept))
+
+
+@pytest.fixture(scope="module")
+def template():
+    return _short(read_recordings(DATA))
+
+
+def _fit(recordings, fields, start, max_nfev=20):
+    model = DropModel.from_recordings(recordings, fields)
+    problem = Problem(recordings, model, recordings.fit_channels())
+    return model, problem, fit(problem, to_log(start), max_nfev=max_nfev)
+
+
+# --- the reader -------------------------------------------------------------------------------
+
+
+def test_shipped_recordings_read_with_their_encoder_steps():
+    recordings = read_recordings(DATA)
+    assert [r.name for r in recordings.recordings] == [
+        "drop_h10", "drop_h20", "drop_h30", "drop_h20_reflex"]
+    assert recordings.case == "compliant" and recordings.current_limit_enabled is False
+    # 2^17 counts per turn on the joints, 2000 lines x 4 on the motor, 10 um on the slider
+    assert recordings.quantization["q_knee"] == pytest.approx(2 * math.pi / 2 ** 17, rel=1e-3)
+    assert recordings.quantization["theta_m"] == pytest.approx(2 * math.pi / 8000, rel=1e-3)
+    assert recordings.quantization["z"] == pytest.approx(1e-5, rel=1e-3)
+    assert recordings.sigma("torque_sensor") == pytest.approx(0.4)
+    q = recordings.quantization["q_hip"]
+    assert recordings.sigma("q_hip") == pytest.approx(math.sqrt(2e-5 ** 2 + q ** 2 / 12))
+    assert recordings.recordings[3].reflex.theta_r == pytest.approx(0.3)
+
+
+def test_quantization_step_of_known_counts():
+    rng = np.random.default_rng(1)
+    counts = np.cumsum(rng.integers(-3, 4, 500)) + 32768
+    assert quantization_step(counts * 7.5e-4) == pytest.approx(7.5e-4, rel=1e-4)
+    assert quantization_step(np.full(10, 2.0)) == 0.0
+
+
+def _copy(tmp_path):
+    folder = tmp_path / "drops"
+    shutil.copytree(DATA, folder)
+    for path in folder.iterdir():
+        path.chmod(0o644)
+    return folder
+
+
+def _edit_csv(path: Path, edit):
+    lines = path.read_text().splitlines()
+    path.write_text("\n".join(edit(lines)) + "\n")
+
+
+@pytest.mark.parametrize("edit, message", [
+    (lambda lines: [",".join(x.split(",")[:-1]) for x in lines], "missing column 'grf_t'"),
+    (lambda lines: [lines[0]] + lines[1::2], "wrong sampling"),
+    (lambda lines: lines[:40] + [lines[40].replace(lines[40].split(",")[5], "nan", 1)]
+     + lines[41:], "line 41: current is nan"),
+    (lambda lines: lines[:150], "shorter than its impact"),
+])
+def test_bad_recordings_fail_with_one_line(tmp_path, edit, message):
+    folder = _copy(tmp_path)
+    _edit_csv(folder / "drop_h20.csv", edit)
+    with pytest.raises(RecordingError) as error:
+        read_recordings(folder)
+    text = str(error.value)
+    assert message in text and "\n" not in text and text.startswith("drop_h20.csv")
+
+
+def test_cli_bad_input_writes_nothing(tmp_path):
+    folder = _copy(tmp_path)
+    _edit_csv(folder / "drop_h10.csv", lambda lines: lines[:100])
+    out = tmp_path / "out"
+    run = subprocess.run([sys.executable, "-m", "drake_hopleg.cli", "identify", str(folder),
+                          "--out", str(out)], capture_output=True, text=True, timeout=300)
+    assert run.returncode == 2
+    assert run.stderr.count("\n") == 1 and "drop_h10.csv" in run.stderr
+    assert not out.exists()
+    run = subprocess.run([sys.executable, "-m", "drake_hopleg.cli", "identify", str(DATA),
+                          "--params", "ground.softness", "--out", str(out)],
+                         capture_output=True, text=True, timeout=300)
+    assert run.returncode == 2 and "ground.softness" in run.stderr and not out.exists()
+
+
+# --- recovery of known parameters --------------------------------------------------------------
+
+
+def test_noise_free_data_recover_the_parameters_tightly(template):
+    model = DropModel.from_recordings(template, FIELDS)
+    data = simulated_recordings(template, model, TRUTH, seed=None, noise=False)
+    _, _, result = _fit(data, FIELDS, model.nominal())
+    np.testing.assert_allclose(result.values, TRUTH, rtol=2e-3)
+    assert result.cost < 1e-2 * data.recordings[0].time.size
+
+
+def test_the_nominal_models_own_data_return_the_nominal_values(template):
+    model = DropModel.from_recordings(template, FIELDS)
+    nominal = model.nominal()
+    data = simulated_recordings(template, model, nominal, seed=None, noise=False)
+    _, _, result = _fit(data, FIELDS, nominal * np.array([1.08, 0.8]))
+    np.testing.assert_allclose(result.values, nominal, rtol=2e-3)
+
+
+@pytest.mark.slow
+def test_intervals_cover_the_truth_over_noise_seeds(template):
+    """Coverage of the 95 % Gauss-Newton intervals over 4 noise seeds x 2 parameters: at least
+    6 of the 8 must hold (for independent 95 % intervals, P(<= 5 of 8) = 0.6 %)."""
+    model = DropModel.from_recordings(template, FIELDS)
+    clean = simulated_recordings(template, model, TRUTH, seed=None, noise=False)
+    from drake_hopleg.identify.synthetic import noisy_copy
+
+    covered, z = 0, []
+    for seed in range(4):
+        data = noisy_copy(clean, seed=seed)
+        _, _, result = _fit(data, FIELDS, TRUTH * np.array([0.95, 1.1]))
+        u = uncertainty_of(result)
+        assert u.chi2_per_dof == pytest.approx(1.0, abs=0.1)  # the noise model is right
+        low, high = u.interval()
+        covered += int(np.sum((low <= TRUTH) & (TRUTH <= high)))
+        z += list((result.x - np.log(TRUTH)) / u.sigma_log)
+    assert covered >= 6, z
+    assert np.std(z) < 2.0  # the stated sigma is not far too small
+
+
+# --- outputs ------------------------------------------------------------------------------------
+
+
+def test_outputs_overlay_is_a_config_and_json_is_strict(tmp_path, template):
+    from drake_hopleg.identify.pipeline import IdentifySettings, identify
+    from drake_hopleg.identify.report import write_outputs
+    from drake_hopleg.identify.synthetic import write_recordings
+    from drake_hopleg.scenario import load_scenario
+
+    folder = write_recordings(_short(template, names=("drop_h20",), until=0.3), tmp_path / "d")
+    settings = replace(IdentifySettings.quick(("transmission.stiffness",)), max_nfev=2,
+                       predict=False)
+    ident = identify(folder, settings=settings)
+    record = write_outputs(ident, tmp_path / "out")
+    text = (tmp_path / "out" / "identified.yaml").read_text()
+    config = load_scenario("compliant", text=text)
+    assert config.transmission.stiffness == pytest.approx(
+        record["parameters"]["transmission.stiffness"]["estimate"], rel=1e-12)
+
+    def no_constants(name):
+        raise AssertionError(f"non-strict JSON constant {name}")
+
+    json.loads((tmp_path / "out" / "identification.json").read_text(),
+               parse_constant=no_constants)
+    assert set(record["residuals"]["identified"]["drop_h20"]) >= {"z", "grf_n", "tau_star"}
+    assert "![overlay_drop_h20](overlay_drop_h20.png)" in (
+        tmp_path / "out" / "report.md").read_text()
