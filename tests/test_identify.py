@@ -32,7 +32,7 @@ FIELDS = ("transmission.stiffness", "ground.damping")
 TRUTH = np.array([1000.0, 700.0])  # N m/rad, N s/m: a leg that differs from the nominal
 
 
-def _short(recordings, names=("drop_h20", "drop_h20_reflex"), until=0.32):
+def _short(recordings, names=("drop_h20",), until=0.3):
     """A few recordings cut at `until` [s] (the landing and its first rebound): small fits."""
     kept = []
     for r in recordings.recordings:
@@ -171,7 +171,7 @@ def test_outputs_overlay_is_a_config_and_json_is_strict(tmp_path, template):
     from drake_hopleg.identify.synthetic import write_recordings
     from drake_hopleg.scenario import load_scenario
 
-    folder = write_recordings(_short(template, names=("drop_h20",), until=0.3), tmp_path / "d")
+    folder = write_recordings(template, tmp_path / "d")
     settings = replace(IdentifySettings.quick(("transmission.stiffness",)), max_nfev=2,
                        predict=False)
     ident = identify(folder, settings=settings)

@@ -110,6 +110,10 @@ class DropModel:
         recordings' own scenario)."""
         config = copy.deepcopy(base) if base is not None else recordings.scenario()
         config.simulation.fidelity = fidelity
+        # The fall is simulated, not fast-forwarded: the closed-form fall leaves out the passive
+        # hip's swing (slider drag), which the hip encoder records (flight-phase residual of
+        # q_hip 75 -> 17 sigma on the shipped 0.2 m drop when the fall is simulated).
+        config.simulation.fast_forward_flight = False
         fields = tuple(fields)
         if not fields:
             raise ConfigError("--params: give at least one field to fit")
@@ -168,9 +172,13 @@ class DropModel:
         series = result.series
         times = np.asarray(self.drops[index].time)
         out = {}
+        period = config.controller.period
         for column, (attribute, factor) in CHANNELS.items():
             scale = config.transmission.gear_ratio if factor == "gear_ratio" else 1.0
-            values_k = np.interp(times, series.time, scale * getattr(series, attribute))
+            # The recorded voltage at t_k is the command held over the next period; the
+            # series' voltage at t_k is the one held up to t_k.
+            at = times + period if column == "voltage" else times
+            values_k = np.interp(at, series.time, scale * getattr(series, attribute))
             if not np.all(np.isfinite(values_k)):
                 return None
             out[column] = values_k
