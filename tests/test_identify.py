@@ -158,8 +158,20 @@ def test_intervals_cover_the_truth_over_noise_seeds(template):
         low, high = u.interval()
         covered += int(np.sum((low <= TRUTH) & (TRUTH <= high)))
         z += list((result.x - np.log(TRUTH)) / u.sigma_log)
+        if seed == 0:
+            held_out = result.values
     assert covered >= 6, z
     assert np.std(z) < 2.0  # the stated sigma is not far too small
+    # Held-out drops (heights not in the data): the estimate predicts tau* within 1 %.
+    from drake_hopleg.trial.simulate import simulate_drop
+
+    for height in (0.12, 0.35):
+        tau = []
+        for values in (held_out, TRUTH):
+            config = model.scenario(values)
+            config.drop.drop_height, config.drop.horizon = height, 0.45
+            tau.append(simulate_drop(config).metrics.peak_link_torque)
+        assert tau[0] == pytest.approx(tau[1], rel=0.01), (height, tau)
 
 
 # --- outputs ------------------------------------------------------------------------------------
@@ -189,3 +201,20 @@ def test_outputs_overlay_is_a_config_and_json_is_strict(tmp_path, template):
     assert set(record["residuals"]["identified"]["drop_h20"]) >= {"z", "grf_n", "tau_star"}
     assert "![overlay_drop_h20](overlay_drop_h20.png)" in (
         tmp_path / "out" / "report.md").read_text()
+
+
+def test_poorly_informed_directions_are_named():
+    from drake_hopleg.identify.uncertainty import Uncertainty, directions_in_words
+
+    # two parameters known only through their sum: a strong and a very weak direction
+    J = np.array([[1.0, 1.0], [1.0, 1.0 + 1e-4], [2.0, 2.0]])
+    covariance = np.linalg.inv(J.T @ J)
+    _, s, vt = np.linalg.svd(J / np.linalg.norm(J, axis=0), full_matrices=False)
+    u = Uncertainty(("ground.damping", "transmission.damping"), np.zeros(2), covariance, 1.0,
+                    1.0, s, vt)
+    lines = directions_in_words(u)
+    assert len(lines) == 2 and "ground.damping" in lines[0]
+    assert "transmission.damping" in lines[0] and "near-singular" in lines[1]
+    pinned = Uncertainty(("ground.damping",), np.zeros(1), np.array([[1e-4]]), 1.0, 1.0,
+                         np.array([1.0]), np.array([[1.0]]))
+    assert directions_in_words(pinned) == []

@@ -19,7 +19,13 @@ channels respond to: the ground's stiffness, damping and friction (the force pla
 and tangential force, the touchdown spike D v and the slip), the transmission's stiffness and
 damping (the torque sensor against the motor encoder), the rotor's damping (the current in
 flight and at the reflex's edges), and the knee's and hip's joint damping (the encoders after
-the landing).  The slider's damping is left out: at 2 N s/m it moves the slider height by less
-than its noise over a 0.6 s recording and is strongly correlated with the knee damping (the
-sensitivity check of the shipped recordings, report.md).
+the landing).
+
+The slider's damping is left out: fitted together with the other eight on the shipped
+recordings, its estimate and the hip's are correlated -1.00 (the data see only their
+combination: both set how far the passive hip swings while the slider's drag slows the fall),
+so one of the two must be fixed, and the slider's rail drag is the one a user can measure on
+the bench.  Inertias, centres of mass, the reflex filter, the rotor inertia and the winding
+inductance were screened too (a score test at the estimate: each would remove at most 3 % of
+the remaining cost) and are left at their nominal values.
 """

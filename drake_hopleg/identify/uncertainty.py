@@ -99,25 +99,32 @@ def uncertainty_of(result: FitResult) -> Uncertainty:
 
 
 def directions_in_words(u: Uncertainty) -> list[str]:
-    """One sentence per poorly informed direction (empty when every direction is pinned)."""
+    """One sentence per poorly informed direction (empty when every direction is pinned): the
+    covariance's principal axes (log units) whose standard deviation exceeds
+    POORLY_INFORMED, and the near-singular directions of the Jacobian with unit columns
+    (condition above NEAR_SINGULAR)."""
     lines = []
-    C_inv = np.linalg.pinv(u.covariance)
+    eigenvalues, vectors = np.linalg.eigh(u.covariance)
     strongest = float(u.singular_values[0]) if u.singular_values.size else 0.0
-    for s, v in zip(u.singular_values, u.directions, strict=True):
-        w = v / np.linalg.norm(v)
-        # relative std of the combination w . x (log): 1 / sqrt(w^T C^-1 w) along w.
-        info = float(w @ C_inv @ w)
-        spread = math.inf if info <= 0 else 1.0 / math.sqrt(info)
-        weak = strongest > 0 and (s <= 0 or strongest / s > NEAR_SINGULAR)
-        if not (weak or spread > POORLY_INFORMED):
+    weakest = float(u.singular_values[-1]) if u.singular_values.size else 0.0
+    condition = strongest / weakest if weakest > 0 else math.inf
+    for value, w in sorted(zip(eigenvalues, vectors.T, strict=True), key=lambda e: -e[0]):
+        spread = math.sqrt(max(0.0, float(value)))
+        if spread <= POORLY_INFORMED:
             continue
         order = np.argsort(-np.abs(w))
         terms = [f"{w[j]:+.2f} log {u.fields[j]}" for j in order[:3] if abs(w[j]) >= 0.2]
-        lines.append(
-            f"The data barely constrain the combination {' '.join(terms)} (one standard "
-            f"deviation {_percent(spread)} along it; condition {strongest / max(s, 1e-300):.0f}):"
-            " changing these together in that ratio leaves the recorded channels almost as "
-            "they are, so each value is known only through the others.")
+        what = ("one parameter alone" if len(terms) == 1 else
+                "a combination: changing these together in that ratio leaves the recorded "
+                "channels almost as they are, so each is known only through the others")
+        lines.append(f"The data barely constrain {' '.join(terms)} (one standard deviation "
+                     f"{_percent(spread)} along it): {what}.")
+    if condition > NEAR_SINGULAR:
+        w = u.directions[-1]
+        order = np.argsort(-np.abs(w))
+        terms = [f"{w[j]:+.2f} {u.fields[j]}" for j in order[:3] if abs(w[j]) >= 0.2]
+        lines.append(f"The Jacobian (unit columns) is near-singular (condition {condition:.3g}) "
+                     f"along {' '.join(terms)}.")
     return lines
 
 
