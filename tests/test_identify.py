@@ -218,3 +218,23 @@ def test_poorly_informed_directions_are_named():
     pinned = Uncertainty(("ground.damping",), np.zeros(1), np.array([[1e-4]]), 1.0, 1.0,
                          np.array([1.0]), np.array([[1.0]]))
     assert directions_in_words(pinned) == []
+
+
+@pytest.mark.slow
+def test_cli_identifies_and_hopleg_drop_takes_the_overlay(tmp_path):
+    out = tmp_path / "out"
+    run = subprocess.run([sys.executable, "-m", "drake_hopleg.cli", "identify", str(DATA),
+                          "--quick", "--no-predict", "--params",
+                          "transmission.stiffness,ground.damping", "--workers", "1",
+                          "--out", str(out)], capture_output=True, text=True, timeout=900)
+    assert run.returncode == 0, run.stderr
+    assert {p.name for p in out.iterdir()} >= {"identified.yaml", "identification.json",
+                                               "report.md", "residuals.png",
+                                               "overlay_drop_h20_reflex.png"}
+    drop = subprocess.run([sys.executable, "-m", "drake_hopleg.cli", "drop", "--config",
+                           str(out / "identified.yaml"), "--height", "0.1", "--no-plot", "--out",
+                           str(tmp_path / "drop")], capture_output=True, text=True, timeout=600)
+    assert drop.returncode == 0, drop.stderr
+    record = json.loads((out / "identification.json").read_text())
+    estimate = record["parameters"]["transmission.stiffness"]["estimate"]
+    assert f"{estimate}" in (out / "identified.yaml").read_text()
