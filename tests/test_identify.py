@@ -238,3 +238,23 @@ def test_cli_identifies_and_hopleg_drop_takes_the_overlay(tmp_path):
     record = json.loads((out / "identification.json").read_text())
     estimate = record["parameters"]["transmission.stiffness"]["estimate"]
     assert f"{estimate}" in (out / "identified.yaml").read_text()
+
+
+def test_recordings_that_pull_a_parameter_apart_are_found():
+    from types import SimpleNamespace
+
+    from drake_hopleg.identify.pipeline import disagreements
+
+    def recording(name):
+        return SimpleNamespace(name=name, time=np.zeros(3))
+
+    recordings = SimpleNamespace(recordings=(recording("a"), recording("b")))
+    # one channel, 3 samples each; parameter 0: a wants it up (r = -J), b down (r = +J)
+    J = np.array([[1.0, 0.0], [1.0, 0.0], [1.0, 0.0], [1.0, 1.0], [1.0, 1.0], [1.0, 1.0]])
+    r = np.array([-1.0, -1.0, -1.0, 1.0, 1.0, 1.0])
+    rows = disagreements(SimpleNamespace(fields=("p", "q"), jacobian=J, residuals=r),
+                         recordings, ("c",))
+    assert rows[0]["conflict"] and rows[0]["up"] == ["a"] and rows[0]["down"] == ["b"]
+    assert rows[0]["recordings"]["a"]["step_log"] == pytest.approx(1.0)
+    assert rows[0]["recordings"]["a"]["cost_share"] == pytest.approx(1.0)
+    assert not rows[1]["conflict"]

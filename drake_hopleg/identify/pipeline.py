@@ -58,7 +58,7 @@ class IdentifySettings:
     """
 
     fields: tuple[str, ...] = DEFAULT_PARAMETERS
-    max_nfev: int = 30
+    max_nfev: int = 60
     profile: bool = True
     samples: int = 12
     predict: bool = True
@@ -148,6 +148,32 @@ def _structure(stats: dict[str, dict[str, Any]], channels: Sequence[str]) -> lis
     return found
 
 
+def disagreements(result, recordings: RecordingSet, channels: Sequence[str]) -> list[dict]:
+    """Where the recordings pull a parameter apart: per fitted field and recording, the
+    Gauss-Newton step that recording alone asks for (log units, from the estimate's Jacobian)
+    and the share of that recording's cost it would remove.  A field that one recording wants
+    up and another down, each with a sizeable share, is one no constant value serves: the
+    model's structure, not its numbers."""
+    size = len(channels) * np.array([r.time.size for r in recordings.recordings])
+    edges = np.concatenate([[0], np.cumsum(size)])
+    J, r = result.jacobian, result.residuals
+    rows = []
+    for j, name in enumerate(result.fields):
+        per = {}
+        for k, recording in enumerate(recordings.recordings):
+            part = slice(int(edges[k]), int(edges[k + 1]))
+            g, h = float(J[part, j] @ r[part]), float(J[part, j] @ J[part, j])
+            cost = 0.5 * float(r[part] @ r[part])
+            per[recording.name] = {"step_log": -g / h if h > 0 else 0.0,
+                                   "cost_share": (g * g / (2 * h)) / cost if h > 0 and cost > 0
+                                   else 0.0}
+        up = [n for n, v in per.items() if v["step_log"] > 0 and v["cost_share"] > 0.05]
+        down = [n for n, v in per.items() if v["step_log"] < 0 and v["cost_share"] > 0.05]
+        rows.append({"field": name, "recordings": per, "conflict": bool(up and down),
+                     "up": up, "down": down})
+    return rows
+
+
 def identify(data_dir: str | Path, *, case: str | None = None,
              settings: IdentifySettings = IdentifySettings(),
              executor: Executor | None = None) -> Identification:
@@ -205,6 +231,7 @@ def identify(data_dir: str | Path, *, case: str | None = None,
                 "identification_seconds": identification_seconds},
         "residuals": {"nominal": nominal_stats, "identified": identified_stats},
         "model_structure": _structure(identified_stats, channels),
+        "disagreements": disagreements(result, recordings, channels),
     }
     if settings.predict:
         from drake_hopleg.identify.predict import predict_safe_heights

@@ -200,6 +200,20 @@ def structure_sentences(record: Mapping[str, Any]) -> list[str]:
     return lines
 
 
+def _sides(row: Mapping[str, Any], names: list[str]) -> str:
+    per = row["recordings"]
+    return ", ".join(f"{n} (x{math.exp(max(-5.0, min(5.0, per[n]['step_log']))):.2g}, "
+                     f"{100 * per[n]['cost_share']:.0f} % of its cost)" for n in names)
+
+
+def disagreement_sentences(record: Mapping[str, Any]) -> list[str]:
+    """One sentence per parameter the recordings pull in opposite directions."""
+    return [f"`{row['field']}`: {_sides(row, row['up'])} ask for it higher, "
+            f"{_sides(row, row['down'])} lower: no constant value serves every recording "
+            "(the Gauss-Newton step of each recording alone, from the estimate)."
+            for row in record.get("disagreements", []) if row["conflict"]]
+
+
 def prediction_lines(record: Mapping[str, Any]) -> list[str]:
     p = record.get("prediction")
     if not p:
@@ -289,6 +303,7 @@ def report_text(record: Mapping[str, Any], figures: Mapping[str, list[str]]) -> 
     lines += ["## Residuals (RMS / sigma, nominal → identified; voltage in V)", "",
               *_residual_table(record), "",
               *[f"- {s}" for s in structure_sentences(record)], "",
+              *[f"- {s}" for s in disagreement_sentences(record)], "",
               *[f"- {note}" for note in record.get("notes", [])], "",
               "![residuals](residuals.png)", "",
               "## Prediction: the highest safe drop", "", *prediction_lines(record), "",
