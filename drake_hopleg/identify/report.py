@@ -50,7 +50,8 @@ def overlay_text(record: Mapping[str, Any]) -> str:
              f"# Use: hopleg drop --case {record['case']} --config identified.yaml ...",
              "# Each value: estimate  # unit, nominal, 95 % interval (Gauss-Newton)."]
     groups: dict[str, list[str]] = {}
-    for name, p in record["parameters"].items():
+    for name in record["fields"]:
+        p = record["parameters"][name]
         group, attribute = name.split(".")
         low, high = p["interval_95"]
         groups.setdefault(group, []).append(
@@ -148,7 +149,8 @@ def _fmt(value: Any, digits: int = 3) -> str:
 def _parameter_table(record: Mapping[str, Any]) -> list[str]:
     lines = ["| parameter | unit | nominal | identified | 95 % interval | change |",
              "|---|---|---|---|---|---|"]
-    for name, p in record["parameters"].items():
+    for name in record["fields"]:
+        p = record["parameters"][name]
         low, high = p["interval_95"]
         lines.append(f"| `{name}` | {_unit(name)} | {p['nominal']:.4g} | {p['estimate']:.4g} "
                      f"| [{low:.4g}, {high:.4g}] | {100 * p['change']:+.1f} % |")
@@ -178,7 +180,7 @@ def _residual_table(record: Mapping[str, Any]) -> list[str]:
 
 
 def _correlation_table(record: Mapping[str, Any]) -> list[str]:
-    fields = list(record["parameters"])
+    fields = list(record["fields"])
     short = [f.split(".")[0][0] + "." + f.split(".")[1] for f in fields]
     lines = ["| | " + " | ".join(short) + " |", "|---|" + "---|" * len(fields)]
     for a, label in zip(fields, short, strict=True):
@@ -224,13 +226,17 @@ def prediction_lines(record: Mapping[str, Any]) -> list[str]:
                      f"{height_text(p[name]['learned'].get('safe_height'))} |")
     samples = p.get("samples", {})
     if samples.get("n"):
-        for strategy in ("none", "learned"):
-            s = samples[strategy]
-            lines.append(f"| identified, {samples['n']} draws of the covariance, {strategy}: "
-                         f"median [5 %, 95 %-safe] | {height_text(s['median'])} | "
-                         f"[{height_text(s['q05'])}, {height_text(s['safe_95'])}] |")
+        cells = [f"{height_text(samples[s]['median'])} ({height_text(samples[s]['safe_95'])}; "
+                 f"{height_text(samples[s]['min'])} to {height_text(samples[s]['max'])})"
+                 for s in ("none", "learned")]
+        lines.append(f"| identified, {samples['n']} draws of the covariance: median "
+                     f"(95 %-safe; range) | {cells[0]} | {cells[1]} |")
     lines += ["", f"Drive: {p['drive']}; bracket [{p['settings']['lo']}, "
                   f"{p['settings']['hi']}] m, tolerance {p['settings']['tol']} m."]
+    if samples.get("n") and all(samples[s]["max"] - samples[s]["min"] <= p["settings"]["tol"]
+                                for s in ("none", "learned")):
+        lines.append("The parameters' intervals move the safe heights by less than the "
+                     "search's tolerance.")
     return lines
 
 
@@ -300,6 +306,15 @@ def report_text(record: Mapping[str, Any], figures: Mapping[str, list[str]]) -> 
         lines += [f"| `{r['field']}` | {r['ratio_low']:.2f} | {r['ratio_high']:.2f} |"
                   for r in record["profile_check"]]
         lines.append("")
+        ratios = [v for r in record["profile_check"] for v in (r["ratio_low"], r["ratio_high"])]
+        if min(ratios) < 0.0:
+            lines += ["The cost falls along some of these paths: the estimate is not at the "
+                      "minimum of the cost (the fit stopped on its evaluation budget), so the "
+                      "Gauss-Newton intervals are not the data's; rerun with a larger budget.",
+                      ""]
+        elif max(abs(v - 1.0) for v in ratios) > 0.5:
+            lines += ["The simulated cost departs from the quadratic model by more than half at "
+                      "some ends: the intervals there are a linearization, not the profile.", ""]
     lines += ["## Residuals (RMS / sigma, nominal → identified; voltage in V)", "",
               *_residual_table(record), "",
               *[f"- {s}" for s in structure_sentences(record)], "",
