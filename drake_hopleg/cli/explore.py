@@ -22,13 +22,18 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from drake_hopleg.cli.options import add_scenario_arguments
+from drake_hopleg.cli.options import add_scenario_arguments, run_reporting_errors
 from drake_hopleg.results import OutputFolderError, prepare_output_folder
 from drake_hopleg.scenario import ConfigError, load_scenario, read_config_text
 from drake_hopleg.viz.explorer import LEARN_TRIALS
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """`hopleg explore`; Ctrl+C before the page serves (during the first drop) is one line."""
+    return run_reporting_errors("hopleg explore", lambda: _explore(argv))
+
+
+def _explore(argv: Sequence[str] | None) -> int:
     parser = argparse.ArgumentParser(prog="hopleg explore", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     add_scenario_arguments(parser)
