@@ -20,7 +20,7 @@ from drake_hopleg.robust.uncertainty import load_uncertainty
 from drake_hopleg.scenario import Scenario, load_scenario, read_config_text
 from drake_hopleg.yaml_loader import MAX_BYTES, MAX_DEPTH, MAX_NODES, ConfigError, load_yaml
 
-FAST = 1.0  # s: "well under a second" on a loaded 2-core machine
+FAST = 5.0  # s: a hang guard (the unbounded loader ran > 120 s); ~0.01 s measured alone
 HYPOTHESIS = settings(max_examples=25, deadline=None,
                       suppress_health_check=[HealthCheck.function_scoped_fixture])
 
