@@ -106,3 +106,16 @@ def test_linearized_motor_is_the_zoh_of_eq_3(time_step):
         np.testing.assert_allclose(linear.A(), Ad, rtol=1e-12)
         np.testing.assert_allclose(linear.B(), Bd[:, [column]], rtol=1e-12)
         np.testing.assert_allclose(linear.C(), [[1.0]])
+
+
+def test_bench_equality_of_a_tree_with_itself_is_exact(capsys):
+    # The A/B machinery of `hopleg bench --baseline DIR --equal N` (children importing the
+    # package from a given tree): this tree against itself differs in nothing.
+    from pathlib import Path
+
+    import drake_hopleg
+    from drake_hopleg.cli.bench import compare_equality
+
+    root = Path(drake_hopleg.__file__).resolve().parents[1]
+    assert compare_equality(root, ["fast"], 0) == 0.0
+    assert "largest series difference: 0 (relative)" in capsys.readouterr().out

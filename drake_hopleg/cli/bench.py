@@ -18,8 +18,10 @@ speed drifts slows both alike.  The time of a trial is split into the plant (the
 `MultibodyPlant` stepped alone over the trial's stages with the trial's link torque, measured
 in A's child: the plant is the same in both), the rest of `Simulator.AdvanceTo` (the blocks and
 the framework: the systems around the plant, their ports and caches) and the rest (Python: the
-trial's set-up, its loop between stages, the series and metrics).  A benchmark: it prints numbers
-and judges nothing; on a loaded machine (load average above the cores) it says so.
+trial's set-up, its loop between stages, the series and metrics).  `--equal N` (with
+--baseline) instead compares every metric and time series of the reference landings and N
+random reflexes per leg between A and B.  A benchmark: it prints numbers and judges nothing; on a
+loaded machine (load average above the cores) it says so.
 """
 
 from __future__ import annotations
@@ -166,6 +168,92 @@ def _child(root: Path, fidelities: list[str], repeats: int, *, plant: bool) -> d
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
+def equality_landings(n_random: int, seed: int = 22) -> list[tuple[str, tuple | None]]:
+    """REFERENCE_LANDINGS and `n_random` reflexes per leg drawn uniformly from the learning
+    box (`landing.reflex`'s bounds, t2 = t1 + duration)."""
+    import numpy as np
+
+    from drake_hopleg.landing.reflex import DURATION_BOUNDS, T1_BOUNDS, THETA_R_BOUNDS
+
+    rng = np.random.default_rng(seed)
+    out = list(REFERENCE_LANDINGS)
+    for case in ("compliant", "rigid"):
+        for _ in range(n_random):
+            t1, duration, theta = (float(rng.uniform(*bounds)) for bounds in (
+                T1_BOUNDS, DURATION_BOUNDS, THETA_R_BOUNDS))
+            out.append((case, (t1, t1 + duration, theta)))
+    return out
+
+
+def dump_landings(path: str, fidelities: list[str], n_random: int) -> None:
+    """Simulates `equality_landings(n_random)` at each fidelity and saves every metric (the
+    numbers) and every time series into the npz `path` (keys fidelity/index/name)."""
+    import dataclasses
+
+    import numpy as np
+
+    from drake_hopleg.trial.simulate import simulate_drop
+
+    arrays = {}
+    for fidelity in fidelities:
+        for index, (case, reflex) in enumerate(equality_landings(n_random)):
+            result = simulate_drop(_landing(case, [f"simulation.fidelity={fidelity}"]), reflex)
+            for name, value in dataclasses.asdict(result.metrics).items():
+                if isinstance(value, bool | int | float):
+                    arrays[f"{fidelity}/{index}/metric.{name}"] = np.float64(value)
+            for field in dataclasses.fields(result.series):
+                arrays[f"{fidelity}/{index}/{field.name}"] = np.asarray(
+                    getattr(result.series, field.name), dtype=float)
+    np.savez(path, **arrays)
+
+
+def compare_equality(baseline: Path, fidelities: list[str], n_random: int) -> float:
+    """Simulates `equality_landings(n_random)` with this package and with `baseline` (child
+    processes) and prints the largest difference of a metric (relative) and of a time series
+    (relative to its largest magnitude); returns the largest of the two."""
+    import tempfile
+
+    import numpy as np
+
+    import drake_hopleg
+
+    root = Path(drake_hopleg.__file__).resolve().parents[1]
+    with tempfile.TemporaryDirectory() as folder:
+        files = {}
+        for name, tree in (("A", root), ("B", baseline)):
+            files[name] = str(Path(folder) / f"{name}.npz")
+            command = [sys.executable, str(Path(__file__).resolve()), "--dump", files[name],
+                       ",".join(fidelities), str(n_random)]
+            done = subprocess.run(command, env=dict(os.environ, PYTHONPATH=str(tree)),
+                                  capture_output=True, text=True, check=False, cwd=str(tree))
+            if done.returncode != 0:
+                raise RuntimeError(f"hopleg bench: the simulation child of {tree} failed:\n"
+                                   f"{done.stderr}")
+        a, b = np.load(files["A"]), np.load(files["B"])
+        if set(a.files) != set(b.files):
+            raise RuntimeError("hopleg bench: A and B report different metrics or series")
+        worst = {"metric": (0.0, ""), "series": (0.0, "")}
+        for key in a.files:
+            x, y = a[key], b[key]
+            if x.shape != y.shape:
+                worst["series"] = (np.inf, key)
+                continue
+            both_nan = np.isnan(x) & np.isnan(y)
+            scale = max(float(np.nanmax(np.abs(np.concatenate([x.ravel(), y.ravel()])),
+                                        initial=0.0)), 1e-300)
+            difference = float(np.max(np.where(both_nan, 0.0, np.abs(x - y)), initial=0.0))
+            kind = "metric" if "/metric." in key else "series"
+            if difference / scale > worst[kind][0]:
+                worst[kind] = (difference / scale, key)
+    trials = len(equality_landings(n_random)) * len(fidelities)
+    print(f"\nequality, A = {_revision(root)} against B = {_revision(baseline)}: {trials} trials "
+          f"({len(REFERENCE_LANDINGS)} reference landings and {n_random} random reflexes per "
+          f"leg, {', '.join(fidelities)})")
+    for kind, (value, key) in worst.items():
+        print(f"  largest {kind} difference: {value:.3g} (relative){f', at {key}' if key else ''}")
+    return max(worst["metric"][0], worst["series"][0])
+
+
 def _revision(root: Path) -> str:
     done = subprocess.run(["git", "-C", str(root), "rev-parse", "--short", "HEAD"],
                           capture_output=True, text=True, check=False)
@@ -217,6 +305,9 @@ def main(argv: list[str] | None = None) -> int:
         fidelities, repeats, plant = argv[1].split(","), int(argv[2]), argv[3] == "1"
         print(json.dumps(time_trials(fidelities, repeats, plant=plant)))
         return 0
+    if argv[:1] == ["--dump"]:  # a simulation child of `compare_equality`
+        dump_landings(argv[1], argv[2].split(","), int(argv[3]))
+        return 0
     parser = argparse.ArgumentParser(prog="hopleg bench", description=__doc__)
     parser.add_argument("--repeats", type=int, default=7,
                         help="timed trials per landing and fidelity (after one warm-up)")
@@ -231,14 +322,22 @@ def main(argv: list[str] | None = None) -> int:
                         help="a checkout of an earlier commit to time against (its root folder)")
     parser.add_argument("--rounds", type=int, default=3,
                         help="with --baseline: B A pairs of timing children")
+    parser.add_argument("--equal", type=int, default=None, metavar="N",
+                        help="with --baseline: only compare every metric and time series of the "
+                             "reference landings and N random reflexes per leg, A against B")
     args = parser.parse_args(argv)
     if args.repeats < 1 or args.pool_trials < 1 or args.workers < 1 or args.rounds < 1:
         parser.error("--repeats, --pool-trials, --workers and --rounds must be >= 1")
+    if args.equal is not None and (args.equal < 0 or args.baseline is None):
+        parser.error("--equal N needs N >= 0 and --baseline")
     if args.baseline is not None and not (args.baseline / "drake_hopleg").is_dir():
         parser.error(f"--baseline {args.baseline}: no drake_hopleg package in that folder")
     from drake_hopleg.trial.simulate import simulate_drop
 
     fidelities = args.fidelity or list(FIDELITIES)
+    if args.equal is not None:
+        compare_equality(args.baseline.resolve(), fidelities, args.equal)
+        return 0
     references = reference_peak_torques(args.reference_step)
     print(f"tau* reference: plant step {args.reference_step:g} s throughout; {_machine_state()}")
     import multiprocessing
