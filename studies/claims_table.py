@@ -50,8 +50,9 @@ from drake_hopleg.claims.evidence import (
     seed_rows,
     with_trigger,
 )
+from drake_hopleg.claims.freefall import impact_time_rows
 from drake_hopleg.claims.report import claims_summary, write_claims
-from drake_hopleg.claims.rows import SIGNIFICANT_REDUCTION, evaluate_claims, impact_time_rows
+from drake_hopleg.claims.rows import SIGNIFICANT_REDUCTION, evaluate_claims
 from drake_hopleg.claims.stats import rule_text
 from drake_hopleg.cli import study
 from drake_hopleg.landing.learn import obtain_reflex

@@ -250,15 +250,16 @@ def test_claims_table_is_computed_from_the_simulations(tmp_path: Path,
     # touchdown spike equals the rigid one and its deceleration GRF is smaller (DIFFERS); the
     # linear ground's D v spike is above the paper's 1600 N (DIFFERS); the ideal contact sensor
     # leads the torque sensor by 2 ms, not 25 ms (DIFFERS).  "Without prediction" is the
-    # contact-triggered reflex: the fixed one lowers the rigid tau* by 13 % (> 10 %), so claim 7
-    # fails and claim 8, which reads the same evidence, fails with it.
+    # contact-triggered reflex: the fixed one lowers the rigid tau* by 11 % (> 10 %), so claim 7
+    # fails at the 10 % threshold and passes from 10.8 %: MARGINAL, and claim 8, which reads the
+    # same evidence, with it; D v0 is 22 % above 1600 N against a 15 % tolerance: MARGINAL.
     expected = {
         "compliant_lower_link_torque": "PASS", "compliant_larger_grf": "DIFFERS",
         "compliant_peak_after_impact": "PASS", "rigid_reflex_before_impact": "PASS",
-        "compliant_post_impact_reflex_helps": "PASS", "rigid_needs_prediction": "FAIL",
-        "timing_depends_on_stiffness": "FAIL",
+        "compliant_post_impact_reflex_helps": "PASS", "rigid_needs_prediction": "MARGINAL",
+        "timing_depends_on_stiffness": "MARGINAL", "compliant_safe_region": "PASS",
         "impact_time_0.1m": "PASS", "impact_time_0.2m": "PASS", "height_error_0.1m": "PASS",
-        "peak_impact_force": "DIFFERS", "detection_lead": "DIFFERS"}
+        "peak_impact_force": "MARGINAL", "detection_lead": "DIFFERS"}
     for claim_id, verdict in expected.items():
         assert claim_id in rows
         assert rows[claim_id]["verdict"] == verdict, (claim_id, rows[claim_id]["reason"])
@@ -269,6 +270,23 @@ def test_claims_table_is_computed_from_the_simulations(tmp_path: Path,
     assert rows["rigid_reflex_before_impact"]["verdict"] == "PASS"  # t1 = 0.19 < 0.203
     assert (rows["rigid_needs_prediction"]["data"]["rigid_no_prediction_grade"]
             == rows["timing_depends_on_stiffness"]["data"]["rigid_no_prediction_grade"])
+    seven = rows["rigid_needs_prediction"]
+    assert seven["data"]["verdict_at_threshold"] == "FAIL" and seven["data"]["marginal"]
+    assert 0.0 < seven["data"]["margin"] < 0.5 and "FAIL at the 10 %" in seven["qualifier"]
+    assert "against the 123 N m limit (outside)" in seven["reason"] and "stands" in seven["reason"]
+    # Claim 4 passes by construction of the clamp and shows the paper's drive beside it.
+    four = rows["compliant_safe_region"]
+    assert four["qualifier"] == "by construction of the current clamp"
+    assert four["data"]["paper_drive_motor"] > four["data"]["motor_limit"]
+    assert "paper's drive" in four["value"]
+    # Claim 2 compares like with like: both touchdown peaks from the 0.1 ms close-ups.
+    two = rows["compliant_larger_grf"]["data"]
+    assert two["method"] == "touchdown re-simulated at a 0.1 ms step"
+    evidence_grounds = json.loads(paths["evidence"].read_text(encoding="utf-8"))
+    close = {r["run"]: r["close_up"] for r in evidence_grounds["grounds"][0]["runs"]}
+    assert (two["compliant"], two["rigid"]) == (close["compliant, best reflex"],
+                                                close["rigid, best reflex"])
+    assert evidence_grounds["cases"]["compliant"]["paper_drive_metrics"] is not None
     evidence = json.loads(paths["evidence"].read_text(encoding="utf-8"))
     # The claims run on the answer's drive (the drive rule), and every result file says so.
     assert evidence["drive"] == ANSWER_DRIVE.name and evidence["drive_rule"] == DRIVE_RULE_TEXT
@@ -367,11 +385,12 @@ def test_claims_report_writes_the_rows_it_is_given(tmp_path: Path) -> None:
     with paths["csv"].open(encoding="utf-8", newline="") as handle:
         table = list(csv.reader(handle))
     assert table[0] == list(CLAIM_COLUMNS)
-    assert table[1] == ["a", "V", 'says "x", y', "tau [N m]", "< 1", "0.5", "PASS", "ok | fine"]
+    assert table[1] == ["a", "V", 'says "x", y', "tau [N m]", "< 1", "0.5", "PASS", "", "",
+                        "ok | fine"]
     assert table[2][-1] == "two\nlines"
     md = paths["md"].read_text(encoding="utf-8")
     assert md.startswith("# T\n") and "ok \\| fine" in md and "two lines" in md
-    assert md.rstrip().endswith("PASS: 1, FAIL: 0, DIFFERS: 1")
+    assert md.rstrip().endswith("PASS: 1, FAIL: 0, DIFFERS: 1, MARGINAL: 0")
     saved = json.loads(paths["json"].read_text(encoding="utf-8"))
     assert saved[0]["data"] == {"value": 0.5, "missing": None}  # strict JSON: NaN -> null
     with pytest.raises(ValueError, match="verdict"):
@@ -532,8 +551,11 @@ def test_free_fall_checks_are_counted_apart_and_quote_only_what_the_paper_states
     claim = ClaimRow("a", "V", "x", "q", "1", "1", "FAIL", "r")
     md = claims_markdown([claim, *rows.values()], title="T")
     head, checks = md.split("## Free-fall checks")
-    assert "Claims: PASS: 0, FAIL: 1, DIFFERS: 0" in head and "0.2030" not in head
-    assert "| F4 |" in checks and checks.rstrip().endswith("PASS: 4, FAIL: 0, DIFFERS: 0")
+    assert "Claims: PASS: 0, FAIL: 1, DIFFERS: 0, MARGINAL: 0" in head and "0.2030" not in head
+    assert "| F4 |" in checks and checks.rstrip().endswith(
+        "PASS: 4, FAIL: 0, DIFFERS: 0, MARGINAL: 0")
+    # Simulated from release, not from the closed-form fall they are checked against.
+    assert all(r.data["from_release"] for r in rows.values())
     with pytest.raises(ValueError, match="kind"):
         ClaimRow("c", "V", "", "", "", "", "PASS", "", kind="maybe")
 

@@ -218,7 +218,8 @@ def test_summary_states_the_counts_and_the_spread() -> None:
             ClaimRow("x", "V", "", "", "", "", "FAIL", ""),
             ClaimRow("f", "V", "", "", "", "", "PASS", "", kind="free-fall check")]
     text = claims_summary(rows, COMPLIANT, RIGID_PASS, trials=300)
-    assert "2 substantive claims this model gives PASS: 1, FAIL: 1, DIFFERS: 0" in text
+    assert ("2 substantive claims this model gives PASS: 1, FAIL: 1, DIFFERS: 0, MARGINAL: 0"
+            in text)
     assert "1 free-fall checks" in text and "10 seeds of 300 RLPF trials" in text
     assert "n = 10" in text and "lower end exceeds 10%" in text
     assert 3 <= text.count(". ") + 1 <= 6  # a few sentences

@@ -32,6 +32,7 @@ from drake_hopleg.landing.reflex import NO_REFLEX, LearnedReflex, Reflex
 from drake_hopleg.scenario import Scenario
 from drake_hopleg.trial.flight import predicted_touchdown_time
 from drake_hopleg.trial.metrics import DropMetrics, DropResult, metrics_dict
+from drake_hopleg.trial.safety import PAPER_DRIVE
 from drake_hopleg.trial.simulate import simulate_drop
 
 IMPACT_TRANSIENT = 0.010  # s: a torque peak later than this after the GRF peak is "later"
@@ -92,6 +93,9 @@ class CaseEvidence:
     body_grf_best: float = math.nan  # N, the same with the best reflex
     runs: list[SeedRun] = field(default_factory=list)
     detected_trigger: str = DETECTED_TRIGGER
+    # The representative best reflex dropped on the paper's drive (voltage limit only): what
+    # the current clamp of the answer's drive prevents (None: not simulated).
+    paper_drive_metrics: DropMetrics | None = None
 
     def seed_runs(self, kind: str) -> list[SeedRun]:
         """The runs of `kind` over the seeds (the representative run alone without `runs`)."""
@@ -169,7 +173,9 @@ def gather_case_evidence(name: str, config: Scenario, *, best: Mapping[int, Lear
         predicted_impact=predicted_touchdown_time(config),
         body_grf_no_reflex=body_grf_peak(none),
         body_grf_best=body_grf_peak(results[rep_best.seed]), runs=runs,
-        detected_trigger=trigger)
+        detected_trigger=trigger,
+        paper_drive_metrics=simulate_drop(rep_best.reflex.reflex.applied_to(
+            PAPER_DRIVE.applied_to(timed))).metrics)
 
 
 SEED_COLUMNS = ("case", "kind", "trigger", "seed", "t1", "t2", "theta_r", "tau_star",
@@ -196,15 +202,20 @@ def seed_rows(evidence: CaseEvidence) -> list[dict[str, Any]]:
     return rows
 
 
-def simulated_impact_times(config: Scenario, heights: Iterable[float]) -> dict[float, float]:
+def simulated_impact_times(config: Scenario, heights: Iterable[float], *,
+                           from_release: bool = False) -> dict[float, float]:
     """The simulated first touchdown [s since release] of a drop without reflex from each of
-    `heights` [m]; each probe stops `IMPACT_PROBE_MARGIN` after its predicted touchdown."""
+    `heights` [m]; each probe stops `IMPACT_PROBE_MARGIN` after its predicted touchdown.  With
+    `from_release` the whole flight is simulated (simulation.fast_forward_flight off), so the
+    touchdown does not start from the closed-form fall it is checked against."""
     impacts: dict[float, float] = {}
     for h in heights:
         if h in impacts:
             continue
         probe = NO_REFLEX.applied_to(config)
         probe.drop.drop_height = h
+        if from_release:
+            probe.simulation.fast_forward_flight = False
         probe.drop.horizon = min(probe.drop.horizon,
                                  predicted_touchdown_time(probe) + IMPACT_PROBE_MARGIN)
         impacts[h] = simulate_drop(probe).metrics.impact_time
@@ -225,6 +236,8 @@ def evidence_dict(evidence: CaseEvidence) -> dict[str, Any]:
         grf_peak_time_after_impact=evidence.grf_peak_time_after_impact,
         predicted_impact=evidence.predicted_impact,
         body_grf_no_reflex=evidence.body_grf_no_reflex, body_grf_best=evidence.body_grf_best,
+        paper_drive_metrics=(None if evidence.paper_drive_metrics is None
+                             else metrics_dict(evidence.paper_drive_metrics)),
         stiffness=config.transmission.stiffness, kp=config.controller.position_stiffness,
         drop_height=config.drop.drop_height)
 

@@ -14,8 +14,16 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from drake_hopleg.claims.evidence import BEST, DETECTED, CaseEvidence
-from drake_hopleg.claims.rows import CLAIM, FREE_FALL_CHECK, NOT_STATED, VERDICTS, ClaimRow
 from drake_hopleg.claims.stats import CONFIDENCE, PRACTICAL_REDUCTION, Spread
+from drake_hopleg.claims.verdicts import (
+    CLAIM,
+    FREE_FALL_CHECK,
+    MARGINAL,
+    MARGINAL_BAND,
+    NOT_STATED,
+    VERDICTS,
+    ClaimRow,
+)
 from drake_hopleg.results import (
     atomic_write_json,
     atomic_write_text,
@@ -26,8 +34,15 @@ from drake_hopleg.results import (
 from drake_hopleg.trial.safety import drive_label
 
 CLAIM_COLUMNS = ("claim_id", "section", "claim", "quantity", "paper", "value", "verdict",
-                 "reason")
+                 "qualifier", "margin", "reason")
 DEFAULT_TITLE = "Claims of the paper"
+
+
+MARGINAL_TEXT = (
+    f"{MARGINAL}: a verdict that flips when its threshold (a practical reduction, a "
+    f"tolerance: chosen here, not by the paper) moves within +/- {100 * MARGINAL_BAND:.0f} % of "
+    "itself; the margin column gives the nearest flip and the verdicts at 0.5x and 1.5x the "
+    "threshold, and a marginal row's reason says what the conclusion rests on instead.")
 
 
 def _table(rows: Sequence[ClaimRow]) -> list[dict[str, object]]:
@@ -53,11 +68,14 @@ def claims_markdown(rows: Sequence[ClaimRow], *, title: str = DEFAULT_TITLE,
 
     def table(selected: Sequence[ClaimRow], prefix: str = "") -> list[str]:
         lines = ["| # | paper (section) | measured here | paper says | value here | verdict | "
-                 "reason |", "|---|---|---|---|---|---|---|"]
+                 "margin (threshold, sensitivity) | reason |",
+                 "|---|---|---|---|---|---|---|---|"]
         for i, row in enumerate(selected, 1):
+            verdict = f"**{row.verdict}**" + (f" ({cell(row.qualifier)})" if row.qualifier
+                                               else "")
             lines.append(f"| {prefix}{i} | \"{cell(row.claim)}\" ({row.section}) | "
                          f"{cell(row.quantity)} | {cell(row.paper)} | {cell(row.value)} | "
-                         f"**{row.verdict}** | {cell(row.reason)} |")
+                         f"{verdict} | {cell(row.margin) or '-'} | {cell(row.reason)} |")
         return lines
 
     claims = [r for r in rows if r.kind == CLAIM]
@@ -65,6 +83,7 @@ def claims_markdown(rows: Sequence[ClaimRow], *, title: str = DEFAULT_TITLE,
     lines = [f"# {title}", ""]
     if note:
         lines += [note, ""]
+    lines += [MARGINAL_TEXT, ""]
     if checks:
         lines += ["## The paper's claims", ""]
     lines += table(claims)
@@ -111,7 +130,10 @@ def claims_summary(rows: Sequence[ClaimRow], compliant: CaseEvidence, rigid: Cas
         f"Every run's drive: {drive_label(compliant.config).removeprefix('drive: ')} (the "
         f"drive rule of drake_hopleg.trial.safety).",
         f"Of the paper's {len(claims)} substantive claims this model gives {_counts(claims)}; "
-        f"the {len(checks)} free-fall checks, counted apart, give {_counts(checks)}.",
+        f"the {len(checks)} free-fall checks, counted apart, give {_counts(checks)}"
+        + (f" ({MARGINAL}: {', '.join(r.claim_id for r in rows if r.verdict == MARGINAL)}, "
+           f"verdicts that flip within +/- {100 * MARGINAL_BAND:.0f} % of their threshold)"
+           if any(r.verdict == MARGINAL for r in rows) else "") + ".",
         f"Each case was learned with {n} seed{'s' if n != 1 else ''} of {trials} RLPF trials "
         f"per reflex kind; "
         f"values are the median over seeds, its {pct} bootstrap interval in brackets and the "

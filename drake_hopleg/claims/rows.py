@@ -1,6 +1,9 @@
-"""The claims table: `ClaimRow`, one function per claim of the paper turning evidence into a row
-(the paper's words, the quantity, the value here, PASS / FAIL / DIFFERS and the reason), the
-paper's own numbers, and `evaluate_claims`, which computes every row.
+"""The claims table: one function per claim of the paper turning evidence into a `ClaimRow`
+(`drake_hopleg.claims.verdicts`: the paper's words, the quantity, the value here, the verdict
+and the reason), the paper's own numbers, and `evaluate_claims`, which computes every row and
+grades every threshold-based one with its margin (`graded`: MARGINAL when the verdict flips
+within +/- 50 % of its threshold).  The ground-force claims are in `drake_hopleg.claims.forces`,
+the free-fall checks in `drake_hopleg.claims.freefall`.
 
 Every value of a row is computed from the evidence passed in (`drake_hopleg.claims.evidence`);
 nothing is typed in except the paper's own numbers (quoted as such; where the paper states no
@@ -19,7 +22,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
 
 from drake_hopleg.analysis.detection import DetectionResult
 from drake_hopleg.claims.evidence import (
@@ -27,9 +29,18 @@ from drake_hopleg.claims.evidence import (
     DETECTED,
     IMPACT_TRANSIENT,
     CaseEvidence,
-    ForcePeaks,
     GroundForces,
-    simulated_impact_times,
+)
+from drake_hopleg.claims.forces import (  # noqa: F401  (re-exported: the claims live here)
+    GRF_EQUAL_TOLERANCE,
+    PAPER_PEAK_FORCE,
+    PEAK_FORCE_TOLERANCE,
+    claim_compliant_larger_grf,
+    claim_peak_impact_force,
+)
+from drake_hopleg.claims.freefall import (  # noqa: F401  (re-exported)
+    IMPACT_TIME_TOLERANCE,
+    impact_time_rows,
 )
 from drake_hopleg.claims.stats import (
     ABOVE,
@@ -40,47 +51,27 @@ from drake_hopleg.claims.stats import (
     helps,
     rule_text,
 )
-from drake_hopleg.model.ground import point_mass_peak_force
-from drake_hopleg.model.kinematics import total_mass
-from drake_hopleg.scenario import Scenario
-from drake_hopleg.trial.flight import free_fall_time
+from drake_hopleg.claims.verdicts import (  # noqa: F401  (re-exported)
+    CLAIM,
+    FREE_FALL_CHECK,
+    KINDS,
+    MARGINAL,
+    NOT_STATED,
+    VERDICTS,
+    ClaimRow,
+    graded,
+    milliseconds,
+    percent,
+)
 from drake_hopleg.trial.safety import MOTOR_LIMIT_ALLOWANCE, drive_label, motor_limit_at_link
 
 DETECTED_TRIGGERS = ("contact", "torque")
 # A reflex "helps" when it lowers tau* by more than this fraction, by the rule of
 # `drake_hopleg.claims.stats` (the 90 % bootstrap interval of the median over seeds).
 SIGNIFICANT_REDUCTION = PRACTICAL_REDUCTION
-GRF_EQUAL_TOLERANCE = 0.02  # relative difference below which two GRF peaks are "equal"
-IMPACT_TIME_TOLERANCE = 0.002  # s: simulated vs closed-form impact time
-PAPER_PEAK_FORCE = 1600.0  # N, Sec. V: "The peak impact force ... can reach 1600 N"
 PAPER_DETECTION_LEAD = 0.025  # s, Sec. VI: audio 25 ms before the joint torque sensor
+DETECTION_TOLERANCE = 0.005  # s: a simulated lead within this of 25 ms matches
 PAPER_EXPERIMENT_IMPACT = 0.125  # s, Sec. VI: impact 125 ms after release (10 cm drop)
-VERDICTS = ("PASS", "FAIL", "DIFFERS")
-CLAIM, FREE_FALL_CHECK = "claim", "free-fall check"
-KINDS = (CLAIM, FREE_FALL_CHECK)  # a substantive claim of the paper / free-fall arithmetic
-NOT_STATED = "not stated"  # the paper column of a check whose number the paper does not give
-
-
-@dataclass
-class ClaimRow:
-    """One statement of the paper checked against this model."""
-
-    claim_id: str
-    section: str
-    claim: str  # the paper's words
-    quantity: str  # what is measured here
-    paper: str  # the paper's value or expectation
-    value: str  # the value here (formatted)
-    verdict: str  # PASS / FAIL / DIFFERS
-    reason: str
-    data: dict[str, float | str] = field(default_factory=dict)  # the numbers behind `value`
-    kind: str = CLAIM  # one of KINDS
-
-    def __post_init__(self) -> None:
-        if self.verdict not in VERDICTS:
-            raise ValueError(f"verdict must be one of {VERDICTS}, got {self.verdict!r}")
-        if self.kind not in KINDS:
-            raise ValueError(f"kind must be one of {KINDS}, got {self.kind!r}")
 
 
 def _reduction(before: float, after: float) -> float:
@@ -140,70 +131,22 @@ def claim_compliant_lower_torque(compliant: CaseEvidence, rigid: CaseEvidence, *
              lower=lower.median, lower_lo=lower.lo, lower_hi=lower.hi, n=lower.n))
 
 
-def claim_compliant_larger_grf(compliant: CaseEvidence, rigid: CaseEvidence) -> ClaimRow:
-    c, r = compliant.best_metrics.peak_grf_100ms, rigid.best_metrics.peak_grf_100ms
-    c0, r0 = compliant.no_reflex.peak_grf_100ms, rigid.no_reflex.peak_grf_100ms
-    rel = (c - r) / r if r > 0 else math.nan
-    cb, rb = compliant.body_grf_best, rigid.body_grf_best
-    rel_body = (cb - rb) / rb if rb > 0 else math.nan
-    if abs(rel) <= GRF_EQUAL_TOLERANCE:
-        spike = (f"the touchdown peaks are equal within {100 * GRF_EQUAL_TOLERANCE:.0f}% "
-                 f"({100 * rel:+.1f}%: the ground damper's D*v spike, set by the impact "
-                 "velocity, not by Kh)")
-        if abs(rel_body) <= GRF_EQUAL_TOLERANCE:
-            verdict, reason = "DIFFERS", spike + "; so is the deceleration phase"
-        elif rel_body > 0:
-            verdict, reason = "PASS", spike + (f"; during the deceleration the compliant GRF "
-                                               f"is {100 * rel_body:.0f}% larger")
-        else:
-            verdict, reason = "FAIL", spike + (
-                f"; during the deceleration the compliant GRF is {100 * -rel_body:.0f}% "
-                "SMALLER (the soft leg decelerates the body over a longer time): here the "
-                "compliant leg protects the joint and lowers the GRF")
-    else:
-        peak = (f"touchdown peak: compliant {100 * abs(rel):.0f}% "
-                f"{'larger' if rel > 0 else 'smaller'}")
-        body = (f"deceleration phase: compliant {100 * abs(rel_body):.0f}% "
-                f"{'larger' if rel_body > 0 else 'smaller'}")
-        if (rel > 0) == (rel_body > 0):
-            verdict = "PASS" if rel > 0 else "FAIL"
-        else:
-            verdict = "DIFFERS"
-        reason = f"{peak}; {body}"
-        if verdict == "DIFFERS":
-            reason += (" (the touchdown spike follows the reflex's pre-impact retraction, the "
-                       "deceleration phase follows Kh)")
-    return ClaimRow(
-        "compliant_larger_grf", "V-B",
-        "The compliant case has minimized the joint torque more than the rigid case while the "
-        "ground reaction force is larger.",
-        "normal GRF in the 100 ms after impact, best reflex of each case: the touchdown peak "
-        "(the closed-form D v0 where it exceeds the simulated samples) and, after the touchdown "
-        "spike, the simulated deceleration peak [N]",
-        "compliant > rigid",
-        f"compliant {c:.0f}, rigid {r:.0f} (no reflex: {c0:.0f} vs {r0:.0f}); after the "
-        f"touchdown spike: compliant {compliant.body_grf_best:.0f}, rigid {rigid.body_grf_best:.0f}"
-        f" (no reflex: {compliant.body_grf_no_reflex:.0f} vs {rigid.body_grf_no_reflex:.0f})",
-        verdict, reason, dict(compliant=c, rigid=r, compliant_no_reflex=c0, rigid_no_reflex=r0,
-                              compliant_body=compliant.body_grf_best,
-                              rigid_body=rigid.body_grf_best))
-
-
-def claim_compliant_peak_later(compliant: CaseEvidence, rigid: CaseEvidence) -> ClaimRow:
+def claim_compliant_peak_later(compliant: CaseEvidence, rigid: CaseEvidence, *,
+                               transient: float = IMPACT_TRANSIENT) -> ClaimRow:
     grf = compliant.grf_peak_time_after_impact
     c0 = compliant.no_reflex.peak_link_torque_time_after_impact
     cb = compliant.best_metrics.peak_link_torque_time_after_impact
     r0 = rigid.no_reflex.peak_link_torque_time_after_impact
-    later0 = c0 - grf > IMPACT_TRANSIENT
-    laterb = cb - grf > IMPACT_TRANSIENT
+    later0 = c0 - grf > transient
+    laterb = cb - grf > transient
     if later0 and laterb:
         verdict = "PASS"
-        reason = (f"both peaks come > {1e3 * IMPACT_TRANSIENT:.0f} ms after the GRF peak "
+        reason = (f"both peaks come > {milliseconds(transient)} after the GRF peak "
                   f"({1e3 * grf:.0f} ms), while the body decelerates")
     elif later0 or laterb:
         verdict = "DIFFERS"
         reason = (f"only the {'no-reflex' if later0 else 'best-reflex'} peak comes "
-                  f"> {1e3 * IMPACT_TRANSIENT:.0f} ms after the GRF peak")
+                  f"> {milliseconds(transient)} after the GRF peak")
     else:
         verdict, reason = "FAIL", "the compliant torque peaks within the impact transient"
     return ClaimRow(
@@ -344,7 +287,10 @@ def claim_reflex_timing_depends_on_stiffness(
 def claim_safe_region(compliant: CaseEvidence) -> ClaimRow:
     """Both torques of the compliant leg's best reflex inside the safe region, on the drive of
     its configuration (the drive rule, `drake_hopleg.trial.safety`); the motor check allows
-    `MOTOR_LIMIT_ALLOWANCE` (a clamped current sits at its limit)."""
+    `MOTOR_LIMIT_ALLOWANCE` (a clamped current sits at its limit).  On the current-limited
+    drive the motor check passes by construction of the clamp: the row says so in its
+    qualifier and shows the same reflex on the paper's drive beside it
+    (`CaseEvidence.paper_drive_metrics`, the drop of Fig. 8)."""
     config = compliant.config
     link_limit = config.safety.link_torque_limit
     motor_limit = motor_limit_at_link(config)
@@ -360,9 +306,27 @@ def claim_safe_region(compliant: CaseEvidence) -> ClaimRow:
     clamped = config.controller.current_limit_enabled
     reasons = [f"{drive_label(config)}",
                "link torque inside" if ok_link else "link torque outside"]
+    paper = compliant.paper_drive_metrics
+    beside, data = "", {}
+    if paper is not None:
+        p_motor, p_link = paper.peak_motor_torque_reflected, paper.peak_link_torque
+        beside = (f"; the same reflex on the paper's drive (voltage limit only, Fig. 8): "
+                  f"|N Kt i| {p_motor:.0f} vs {motor_limit:.0f}, |tau| {p_link:.1f} vs "
+                  f"{link_limit:g}")
+        data = dict(paper_drive_motor=p_motor, paper_drive_link=p_link)
+    qualifier = ""
     if clamped:
         reasons.append("motor torque inside by construction (the current clamp)" if ok_motor
                        else "motor torque outside although the current is clamped")
+        if ok_motor:
+            qualifier = "by construction of the current clamp"
+            if paper is not None:
+                reasons.append(
+                    "on the paper's drive the motor torque is "
+                    + ("inside too" if paper.peak_motor_torque_reflected
+                       <= motor_limit * (1.0 + MOTOR_LIMIT_ALLOWANCE) else
+                       f"{paper.peak_motor_torque_reflected / motor_limit:.1f} x its limit: "
+                       "the clamp, not the reflex, keeps the motor inside"))
     else:
         reasons.append("motor torque inside" if ok_motor else
                        "motor torque N Kt i outside: the torque loop saturates the voltage at "
@@ -375,160 +339,23 @@ def claim_safe_region(compliant: CaseEvidence) -> ClaimRow:
         "compliant, best reflex: max |tau| vs link limit; max |N Kt i| vs N x motor peak [N m]",
         "both inside",
         f"|tau| {tau:.1f} vs {link_limit:g}; |N Kt i| {motor:.0f} vs {motor_limit:.0f}; "
-        f"{inside} of {len(runs)} seeds inside both",
+        f"{inside} of {len(runs)} seeds inside both{beside}",
         verdict, "; ".join(reasons),
         dict(link=tau, link_limit=link_limit, motor=motor, motor_limit=motor_limit,
-             seeds_inside=inside, seeds=len(runs), current_limited=bool(clamped)))
-
-
-def impact_time_rows(config: Scenario, *, heights: Sequence[float] = (0.1, 0.2),
-                     height_error: float = 0.01) -> list[ClaimRow]:
-    """Simulated touchdown vs t = sqrt(2h/g) for each height, and the shift for +/- error."""
-    rows = []
-    g = config.drop.gravity
-    heights = tuple(heights)
-    impacts = simulated_impact_times(
-        config, [x for h in heights for x in (h, h + height_error, h - height_error)])
-
-    def simulated(h: float) -> float:
-        return impacts[h]
-
-    paper_times = {0.1: "0.14 s"}  # the paper's one worked example (Sec. V)
-    for h in heights:
-        sim, closed = simulated(h), free_fall_time(h, g)
-        ok = abs(sim - closed) <= IMPACT_TIME_TOLERANCE
-        rows.append(ClaimRow(
-            f"impact_time_{h:g}m", "V",
-            "the landing time can be predicted from the initial drop height using x0 = 1/2 g t^2 "
-            "... if x0 = 0.1, then t = 0.14 sec",
-            f"first touchdown of a {h:g} m drop: simulation vs sqrt(2h/g) [s]",
-            paper_times.get(round(h, 6), NOT_STATED),
-            f"simulated {sim:.4f}, closed form {closed:.4f} ({1e3 * (sim - closed):+.1f} ms)",
-            "PASS" if ok else "FAIL",
-            ("agrees within 2 ms (slider damping B_z delays the touchdown slightly)" if ok else
-             f"differs by more than {1e3 * IMPACT_TIME_TOLERANCE:.0f} ms"),
-            dict(height=h, simulated=sim, closed_form=closed), kind=FREE_FALL_CHECK))
-    for h in heights:
-        up, down = simulated(h + height_error) - simulated(h), simulated(h) - simulated(
-            h - height_error)
-        closed_up = free_fall_time(h + height_error, g) - free_fall_time(h, g)
-        paper = h == 0.1
-        ok = abs(up - closed_up) <= 1e-3 and (not paper or abs(up - 0.007) <= 1e-3)
-        rows.append(ClaimRow(
-            f"height_error_{h:g}m", "V",
-            "if the robot has a height estimation sensor with an accuracy of +/-0.01 m ... this "
-            "results in an error of sqrt(0.22/9.81) - sqrt(0.2/9.81) = 7 ms",
-            f"impact-time shift for a {h:g} m drop when the height is {height_error:+g} / "
-            f"{-height_error:+g} m off: simulation vs closed form [ms]",
-            "7 ms (the paper's formula is for 0.1 m)" if paper else NOT_STATED,
-            f"+{1e3 * up:.1f} / -{1e3 * down:.1f} (closed form +{1e3 * closed_up:.1f})",
-            "PASS" if ok else "FAIL",
-            ("matches" if ok else "does not match") + (
-                "; the paper's 7 ms is the 0.1 m case" if paper else
-                f"; at {h:g} m the same error gives only ~{1e3 * closed_up:.0f} ms"),
-            dict(height=h, shift_up=up, shift_down=down, closed_form_up=closed_up),
-            kind=FREE_FALL_CHECK))
-    return rows
-
-
-def _finite_max(*values: float) -> float:
-    finite = [v for v in values if math.isfinite(v)]
-    return max(finite) if finite else math.nan
-
-
-def _largest(forces: GroundForces, name: str) -> tuple[float, str]:
-    """The largest value of field `name` over the runs of `forces`, and its run."""
-    values = {r.run: getattr(r, name) for r in forces.runs if math.isfinite(getattr(r, name))}
-    if not values:
-        return math.nan, ""
-    run = max(values, key=values.get)
-    return values[run], run
-
-
-def claim_peak_impact_force(compliant: CaseEvidence, rigid: CaseEvidence, *,
-                            grounds: Sequence[GroundForces] = ()) -> ClaimRow:
-    """The paper's 1600 N against the model's normal GRF of the 0.2 m drops, each value named
-    for what it is: the simulated series' peak (1 ms samples), the touchdown re-simulated at a
-    0.1 ms step, and the ground law's closed-form value at touchdown D v0 (which a sampled series
-    cannot hold: the spike decays within about a millisecond).  `grounds[0]` holds the runs on
-    the paper's ground; further grounds (the soft pad of the experiment) are shown beside it.
-    Graded on D v0, the force the simulation converges to as its step shrinks (on a ground whose
-    law has no D v0, on the largest simulated value)."""
-    config = compliant.config
-    g, h = config.drop.gravity, config.drop.drop_height
-    mass = total_mass(config)
-    velocity = g * free_fall_time(h, g)  # the free-fall impact speed sqrt(2 g h) [m/s]
-    point = point_mass_peak_force(mass, velocity, config.ground.stiffness, config.ground.damping)
-    if not grounds:  # the metrics alone: the sampled series and D v0
-        grounds = [GroundForces("paper's ground", config.ground.stiffness, config.ground.damping,
-                                [ForcePeaks(f"{e.name}, {label}", m.sampled_peak_grf, math.nan,
-                                            m.touchdown_grf)
-                                 for e in (compliant, rigid)
-                                 for label, m in (("no reflex", e.no_reflex),
-                                                  ("best reflex", e.best_metrics))])]
-    paper_ground = grounds[0]
-    sampled, sampled_run = _largest(paper_ground, "sampled")
-    close, close_run = _largest(paper_ground, "close_up")
-    touchdown, touchdown_run = _largest(paper_ground, "touchdown")
-    simulated = _finite_max(sampled, close)
-    graded = touchdown if math.isfinite(touchdown) else simulated
-    rel = graded / PAPER_PEAK_FORCE - 1.0
-    ok = abs(rel) <= 0.15
-    step_ms = 1e3 * (paper_ground.runs[0].close_up_step if paper_ground.runs else math.nan)
-    value = (f"{paper_ground.ground} (K = {paper_ground.stiffness:g} N/m, D = "
-             f"{paper_ground.damping:g} N s/m): simulated {sampled:.0f} N (1 ms samples, "
-             f"{sampled_run})")
-    if math.isfinite(close):
-        value += f", {close:.0f} N at a {step_ms:g} ms step ({close_run})"
-    value += (f"; closed form at touchdown D v0 = {touchdown:.0f} N ({touchdown_run}); a rigid "
-              f"{mass:.2f} kg point mass: {point:.0f} N")
-    data = dict(paper=PAPER_PEAK_FORCE, sampled=sampled, close_up=close, touchdown=touchdown,
-                graded=graded, point_mass=point)
-    others = []
-    for other in grounds[1:]:
-        o_sampled, _ = _largest(other, "sampled")
-        o_close, _ = _largest(other, "close_up")
-        o_touchdown, _ = _largest(other, "touchdown")
-        o_simulated = _finite_max(o_sampled, o_close)
-        value += (f"; {other.ground} (K = {other.stiffness:g} N/m, D = {other.damping:g} N s/m):"
-                  f" simulated {o_sampled:.0f} N (1 ms samples)"
-                  + (f", {o_close:.0f} N at a {step_ms:g} ms step" if math.isfinite(o_close)
-                     else "") + f", D v0 = {o_touchdown:.0f} N")
-        appears = abs(o_simulated / PAPER_PEAK_FORCE - 1.0) <= 0.15
-        others.append(f"on the {other.ground} the largest simulated force is "
-                      f"{o_simulated:.0f} N: 1600 N {'appears' if appears else 'does not appear'}"
-                      " (the body's deceleration on the spring, not a touchdown spike, sets it)")
-        key = other.ground.replace(" ", "_").replace("'", "")
-        data.update({f"{key}_sampled": o_sampled, f"{key}_close_up": o_close,
-                     f"{key}_touchdown": o_touchdown})
-    if ok:
-        reason = "within 15% of 1600 N"
-    else:
-        reason = (f"D v0 is {100 * rel:+.0f}% vs 1600 N: the linear ground's force jumps to D v "
-                  "the instant the foot lands, whatever the leg does after it (a little below "
-                  "D sqrt(2 g h): the slider damping slows the fall), and decays within about a "
-                  "millisecond, so a sampled series shows less the coarser it is"
-                  + (f" ({sampled:.0f} N at 1 ms samples, {close:.0f} N at {step_ms:g} ms)"
-                     if math.isfinite(close) else f" ({sampled:.0f} N at 1 ms samples)")
-                  + ("; the paper's 1600 N lies between the sampled peak and D v0"
-                     if sampled < PAPER_PEAK_FORCE < touchdown else ""))
-    reason = "; ".join([reason, *others])
-    return ClaimRow(
-        "peak_impact_force", "V",
-        "The peak impact force for the given drop height can reach 1600 N.",
-        f"largest normal GRF of the {h:g} m drops (both cases, with and without reflex), "
-        "simulated and at touchdown in closed form [N]",
-        "up to 1600 N", value, "PASS" if ok else "DIFFERS", reason, data)
+             seeds_inside=inside, seeds=len(runs), current_limited=bool(clamped), **data),
+        qualifier=qualifier)
 
 
 def claim_detection_lead(detection: DetectionResult, *,
                          pad: DetectionResult | None = None,
-                         pad_ground: str = "soft pad") -> ClaimRow:
+                         pad_ground: str = "soft pad",
+                         tolerance: float = DETECTION_TOLERANCE) -> ClaimRow:
     """The paper's 25 ms lead of the audio over the joint torque sensor against the simulated
     sensors' lead, on the paper's ground (`detection`) and on the soft pad of the experiment
-    (`pad`, when given).  PASS when the lead is within 5 ms of 25 ms on either ground."""
+    (`pad`, when given).  PASS when the lead is within `tolerance` (5 ms) of 25 ms on either
+    ground."""
     def matches(d: DetectionResult) -> bool:
-        return abs(d.lead - PAPER_DETECTION_LEAD) <= 0.005
+        return abs(d.lead - PAPER_DETECTION_LEAD) <= tolerance
 
     def text(d: DetectionResult) -> str:
         return (f"{1e3 * d.lead:.0f} ms (contact {1e3 * d.contact_detection:.0f} ms, torque "
@@ -586,6 +413,32 @@ def claim_experiment_impact_time(detection: DetectionResult, gravity: float = 9.
              equivalent_height=height))
 
 
+def _against_limit(case: CaseEvidence, kind: str) -> str:
+    """tau* of a case's reflex of `kind` (median over seeds) against the link torque limit."""
+    tau, limit = Spread.of(case.taus(kind)).median, case.config.safety.link_torque_limit
+    reflex = "the contact-triggered reflex" if kind == DETECTED else "the best timed reflex"
+    return (f"the {case.name} leg with {reflex} sees {tau:.0f} N m against the {limit:g} N m "
+            f"limit ({'inside' if tau < limit else 'outside'})")
+
+
+def _reduction_depends(compliant: CaseEvidence, rigid: CaseEvidence) -> dict[str, str]:
+    """What each reduction-graded claim rests on apart from the practical threshold: the
+    absolute tau* against the gearbox's limit, which no threshold moves."""
+    rigid_detected = Spread.of(rigid.reductions(DETECTED)).median
+    rigid_point = (f"{_against_limit(rigid, DETECTED)}, so the paper's point that the rigid "
+                   "leg is not protected without prediction "
+                   + ("stands" if Spread.of(rigid.taus(DETECTED)).median
+                      >= rigid.config.safety.link_torque_limit else "does not stand")
+                   + f" although the reduction is {100 * rigid_detected:.0f} %")
+    return {
+        "compliant_lower_link_torque": f"{_against_limit(compliant, BEST)}; "
+                                       f"{_against_limit(rigid, BEST)}",
+        "compliant_post_impact_reflex_helps": _against_limit(compliant, DETECTED),
+        "rigid_needs_prediction": rigid_point,
+        "timing_depends_on_stiffness": f"{_against_limit(compliant, DETECTED)}; {rigid_point}",
+    }
+
+
 def evaluate_claims(compliant: CaseEvidence, rigid: CaseEvidence, *,
                     impact_rows: Sequence[ClaimRow] = (),
                     detection: DetectionResult | None = None,
@@ -595,20 +448,35 @@ def evaluate_claims(compliant: CaseEvidence, rigid: CaseEvidence, *,
     """Every claim row, computed from the evidence passed in; `significant` is the fraction
     by which a reflex must lower tau* to count as a significant reduction; `grounds` the GRF
     of the 0.2 m drops on the paper's ground and on the soft pad, `pad_detection` the 0.1 m
-    detection on the soft pad (both optional)."""
+    detection on the soft pad (both optional).  Every threshold-based row is `graded`: its
+    margin and sensitivity shown, MARGINAL when it flips within +/- 50 % of its threshold."""
+    depends = _reduction_depends(compliant, rigid)
+
+    def reduction(claim, *cases) -> ClaimRow:
+        claim_id = claim(*cases, significant=significant).claim_id
+        return graded(lambda t: claim(*cases, significant=t), significant,
+                      name="practical reduction", depends=depends[claim_id])
+
     rows = [
-        claim_compliant_lower_torque(compliant, rigid, significant=significant),
-        claim_compliant_larger_grf(compliant, rigid),
-        claim_compliant_peak_later(compliant, rigid),
+        reduction(claim_compliant_lower_torque, compliant, rigid),
+        graded(lambda t: claim_compliant_larger_grf(compliant, rigid, grounds=grounds,
+                                                    equal_tolerance=t),
+               GRF_EQUAL_TOLERANCE, name="equal-GRF tolerance"),
+        graded(lambda t: claim_compliant_peak_later(compliant, rigid, transient=t),
+               IMPACT_TRANSIENT, name="impact transient", fmt=milliseconds),
         claim_safe_region(compliant),
         claim_rigid_reflex_before_impact(rigid),
-        claim_compliant_post_impact_helps(compliant, significant=significant),
-        claim_rigid_needs_prediction(rigid, significant=significant),
-        claim_reflex_timing_depends_on_stiffness(compliant, rigid, significant=significant),
-        claim_peak_impact_force(compliant, rigid, grounds=grounds),
+        reduction(claim_compliant_post_impact_helps, compliant),
+        reduction(claim_rigid_needs_prediction, rigid),
+        reduction(claim_reflex_timing_depends_on_stiffness, compliant, rigid),
+        graded(lambda t: claim_peak_impact_force(compliant, rigid, grounds=grounds,
+                                                 tolerance=t),
+               PEAK_FORCE_TOLERANCE, name="tolerance around 1600 N"),
     ]
     rows += list(impact_rows)
     if detection is not None:
-        rows += [claim_detection_lead(detection, pad=pad_detection),
+        rows += [graded(lambda t: claim_detection_lead(detection, pad=pad_detection,
+                                                       tolerance=t),
+                        DETECTION_TOLERANCE, name="tolerance around 25 ms", fmt=milliseconds),
                  claim_experiment_impact_time(detection, compliant.config.drop.gravity)]
     return rows

@@ -21,6 +21,7 @@ the rule then reduces to a single run against the threshold.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Iterable
 from dataclasses import asdict, dataclass
@@ -64,11 +65,7 @@ class Spread:
         if x.size < 2 or np.ptp(x) == 0.0:  # nothing to resample: a zero-width interval
             lo = hi = median
         else:
-            interval = bootstrap((x,), np.median, confidence_level=confidence,
-                                 n_resamples=BOOTSTRAP_RESAMPLES, method="percentile",
-                                 random_state=np.random.default_rng(BOOTSTRAP_SEED)
-                                 ).confidence_interval
-            lo, hi = float(interval.low), float(interval.high)
+            lo, hi = _interval(tuple(float(v) for v in x), confidence)
         return cls(int(x.size), median, q25, q75, lo, hi, confidence)
 
     def text(self, scale: float = 1.0, fmt: str = ".1f", unit: str = "") -> str:
@@ -85,6 +82,16 @@ class Spread:
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
+
+
+@functools.lru_cache(maxsize=256)
+def _interval(samples: tuple[float, ...], confidence: float) -> tuple[float, float]:
+    """The bootstrap interval of the median of `samples` (memoized: a threshold scan,
+    `drake_hopleg.claims.verdicts.Margin`, grades the same samples hundreds of times)."""
+    interval = bootstrap((np.asarray(samples),), np.median, confidence_level=confidence,
+                         n_resamples=BOOTSTRAP_RESAMPLES, method="percentile",
+                         random_state=np.random.default_rng(BOOTSTRAP_SEED)).confidence_interval
+    return float(interval.low), float(interval.high)
 
 
 def compare(spread: Spread, threshold: float) -> str:
