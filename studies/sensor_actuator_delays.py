@@ -48,6 +48,24 @@ def sensing_vs_actuation(rows: Sequence[dict]) -> float:
     return max(diffs) if diffs else math.nan
 
 
+def relearned(probe, args, executor, path: Path, none) -> dict:
+    """The reflex re-learned at the delay of `probe` (RLPF, --relearn-trials), written to
+    `path`: its tau*, times, theta_r and the trial that found it (trial 0 is the learner's
+    prior, no reflex: a re-learned reflex from trial 0 means the reward never moved).  Not
+    learned when the leg without a reflex fails at this delay (`none`: its metrics): the
+    learner starts from that drop, and a limit-cycling impedance loop has nothing to start
+    from; the reason is recorded instead."""
+    if none.failed:
+        return dict(reason_relearned=f"not re-learned: without a reflex the drop fails "
+                                     f"({none.reason})")
+    learned = learn_best_reflex(probe, trials=args.relearn_trials, seed=args.seed,
+                                executor=executor, weighting=args.weighting)
+    learned.reflex.write(path, reward=learned.reward, trial=learned.trial)
+    return dict(tau_relearned=learned.tau_max, relearned_t1=learned.t1,
+                relearned_t2=learned.t2, relearned_theta_r=learned.theta_r,
+                relearned_trial=learned.trial)
+
+
 def plot(data: dict, out: Path) -> list[Path]:
     plt = study.pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.3), sharey=True)
@@ -128,16 +146,11 @@ def run(argv: Sequence[str] | None = None) -> dict[str, Path]:
                                reason_fixed=fixed.reason, tau_none=none.peak_link_torque,
                                failed_none=none.failed, reason_none=none.reason,
                                tau_relearned=math.nan, relearned_t1=math.nan,
-                               relearned_t2=math.nan, relearned_theta_r=math.nan)
+                               relearned_t2=math.nan, relearned_theta_r=math.nan,
+                               relearned_trial=None, reason_relearned="")
                     if any(abs(delay_ms - r) < 1e-9 for r in relearn):
-                        learned = learn_best_reflex(probe, trials=args.relearn_trials,
-                                                    seed=args.seed, executor=executor,
-                                                    weighting=args.weighting)
-                        learned.reflex.write(
-                            out / f"best_reflex_{case}_{kind}_{delay_ms:g}ms.yaml",
-                            reward=learned.reward, trial=learned.trial)
-                        row.update(tau_relearned=learned.tau_max, relearned_t1=learned.t1,
-                                   relearned_t2=learned.t2, relearned_theta_r=learned.theta_r)
+                        row.update(relearned(probe, args, executor, out / (
+                            f"best_reflex_{case}_{kind}_{delay_ms:g}ms.yaml"), none))
                     data["rows"].append(row)
     data["elapsed_s"] = time.perf_counter() - start
     data["max_difference_sensing_vs_actuation"] = sensing_vs_actuation(data["rows"])
@@ -146,17 +159,29 @@ def run(argv: Sequence[str] | None = None) -> dict[str, Path]:
     study.write_rows_csv(paths["csv"], data["rows"])
     lines = ["# Peak link torque vs delay (reflex learned at zero delay, fixed)", "",
              "| case | delay kind | delay [ms] | tau* fixed reflex [N m] | tau* no reflex [N m] "
-             "| tau* re-learned [N m] |", "|---|---|---|---|---|---|"]
+             "| tau* re-learned [N m] (trial) |", "|---|---|---|---|---|---|"]
 
     def cell(value, failed=False):
         if value is None or not math.isfinite(value):
             return "-"
         return f"{value:.1f}" + (" (failed)" if failed else "")
 
+    def relearned_cell(r):
+        if r["reason_relearned"]:
+            return "not re-learned (no-reflex drop fails)"
+        if r["relearned_trial"] is None:
+            return "-"
+        return f"{cell(r['tau_relearned'])} (trial {r['relearned_trial']})"
+
     for r in data["rows"]:
         lines.append(f"| {r['case']} | {r['kind']} | {r['delay_ms']:g} | "
                      f"{cell(r['tau_fixed'], r['failed_fixed'])} | "
-                     f"{cell(r['tau_none'], r['failed_none'])} | {cell(r['tau_relearned'])} |")
+                     f"{cell(r['tau_none'], r['failed_none'])} | {relearned_cell(r)} |")
+    failed = [f"{r['case']} {r['kind']} {r['delay_ms']:g} ms" for r in data["rows"]
+              if r["failed_none"]]
+    if failed:
+        lines += ["", "Without a reflex the drop fails (the impedance loop limit-cycles at the "
+                  "voltage limits) at: " + ", ".join(failed) + "."]
     lines += ["", f"Largest difference between a sensing and an actuation delay of the same "
               f"length: {data['max_difference_sensing_vs_actuation']:.3g} N m.  A sensing delay "
               "delays the measurements (q, dq, tau_s) but not the reflex, which the controller "
