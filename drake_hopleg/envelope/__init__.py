@@ -40,7 +40,9 @@ Strategies (`STRATEGIES`):
   (`seed_reflexes`): the detected reflex's timed equivalents (the pulse from touchdown +
   detection latency, detected_duration long, each theta_r of the detected grid) are searched
   as candidates besides the learned reflex; where a seed wins or the learned reflex does not
-  extend h0, RLPF runs again from the best seed (another budget, the next RLPF seed).  The
+  extend h0, RLPF runs again from the best seed (another budget, the next RLPF seed), learning
+  at that seed's edge (its safe height + reference_offset), and the seed stays a candidate, so
+  the learner is never below the seed it starts from.  The
   reported height is the highest candidate's, with no reflex (h0) as the floor, so
   none <= learned by construction; "source" ("learned" or "seed") says which one gave it.
 - ``detected``: a reflex triggered by the detected contact (``reflex.trigger = "contact"``,
@@ -83,7 +85,10 @@ Modules, by level:
 - `tables`: `envelope_table` (with `monotonicity_flags`: where the height breaks an ordering
   physics says must hold, flagged, not corrected) and `layer_table`;
 - `summary`: the map of max safe height over Kh x gains per strategy (`height_map`,
-  `write_envelope_map`: CSV + Markdown) and its narrative (`envelope_summary`).
+  `write_envelope_map`: CSV + Markdown) and its narrative (`envelope_summary`, naming the
+  reflex behind the learned layer's height: `produced_by`);
+- `boundary`: the settling boundary, the softest Kh at which the leg settles, bisected between
+  two grid stiffnesses (`settling_boundaries`); below it the leg "does not settle".
 
 Command line: ``hopleg sweep`` (`drake_hopleg.cli.sweep`)::
 

@@ -3,7 +3,13 @@ the detected reflex's timed equivalents, and the highest of these candidates lay
 passive search (`learned_layer`; see the package docstring of `drake_hopleg.envelope`).
 
 The reported height is max(learned, seeds, no reflex) by construction, so the layer ordering
-none <= learned holds at every point; the record says which candidate gave it ("source").
+none <= learned holds at every point, and the learner is at least as good as its seed: where a
+seed beats the first RLPF run, RLPF runs again *from* that seed (its first trial) at the seed's
+own edge (its safe height + reference_offset, where a lower tau* is what extends the envelope),
+and the seed stays a candidate, so a learner that finds nothing better returns the seed.  The
+record says which candidate gave each height ("source": "learned" or "seed";
+"source_candidate": e.g. "seed theta_r=0.4"), and keeps the learner's own best height
+("learned_safe_height") and the best seed's ("seed_safe_height") beside it.
 """
 
 from __future__ import annotations
@@ -91,9 +97,10 @@ def learned_layer(config: Scenario, settings: SweepSettings, passive: Mapping[st
     candidate, layered on the passive search: the learned reflex and the seeds of
     `seed_reflexes` (the detected reflex's timed equivalents).  Where the learned reflex is
     beaten by a seed or does not extend the passive height, RLPF runs again (same budget, the
-    next seed) from the best seed as its first trial, and that reflex is a candidate too.  The
-    highest is kept, a learned reflex on a tie.  Without `SweepSettings.learned_seeds`: the
-    learned reflex alone (no reflex stays the floor).
+    next seed) from the best seed as its first trial, learning at that seed's edge (its safe
+    height + reference_offset), and that reflex is a candidate too.  The highest is kept, a
+    learned reflex on a tie, so the learner is never below the seed it started from.  Without
+    `SweepSettings.learned_seeds`: the learned reflex alone (no reflex stays the floor).
 
     So the reported height is max(learned, seeds, no reflex) by construction: "source" says
     which ("learned" or "seed"; with reflex_extends false it is the no-reflex seed h0),
@@ -125,7 +132,11 @@ def learned_layer(config: Scenario, settings: SweepSettings, passive: Mapping[st
     if best_seed is not None and (not found[0][2]["reflex_extends"] or (
             _height_rank(best_seed[2]) > _height_rank(found[0][2]))):
         rerun = dataclasses.replace(settings, seed=settings.seed + 1)
-        again, learning_again = learn_reflex(config, rerun, reference, prior=best_seed[1])
+        edge = reference
+        if best_seed[2]["reflex_extends"] and _height_rank(best_seed[2]) > 0.0:
+            edge = min(settings.hi, best_seed[2]["safe_height"] + settings.reference_offset)
+        again, learning_again = learn_reflex(config, rerun, edge, prior=best_seed[1])
+        learning_again["started_from"] = best_seed[0]
         found.insert(1, ("learned from seed", again, layered(again), learning_again))
     # max keeps the first of equal heights: a learned reflex wins a tie.
     name, reflex, best, _ = max(found, key=lambda c: _height_rank(c[2]))
@@ -141,6 +152,8 @@ def learned_layer(config: Scenario, settings: SweepSettings, passive: Mapping[st
                        {**top[3], "runs": [f[3] for f in learned],
                         "trials": sum(f[3]["trials"] for f in learned)})
     out["learned_safe_height"] = top[2]["safe_height"]
+    out["seed_safe_height"] = (best_seed[2]["safe_height"] if best_seed is not None
+                               else passive["safe_height"])
     out["candidates"] = {"no reflex": passive["safe_height"],
                          **{f[0]: f[2]["safe_height"] for f in found}}
     return out

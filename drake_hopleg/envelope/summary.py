@@ -118,11 +118,35 @@ def _range_text(values: Sequence[float]) -> str:
     return f"{lo:.1f} cm" if math.isclose(lo, hi, abs_tol=0.05) else f"{lo:.1f} to {hi:.1f} cm"
 
 
+def produced_by(row: Mapping[str, Any]) -> str:
+    """Which reflex produced a learned-layer row's height, in words ("" for other strategies):
+    the learner's own reflex, or a seed (the detected reflex's timed equivalent: onset at the
+    predicted touchdown + detection latency, its duration and theta_r), with the learner's own
+    best height beside it."""
+    if row.get("strategy") != "learned" or not row.get("source"):
+        return ""  # not the learned layer, or a table that does not say
+    own = row.get("learned_safe_height_m")
+    own_text = "" if own is None else f"; RLPF's own reflex reached {100 * float(own):.1f} cm"
+    candidate = row.get("source_candidate") or ""
+    if row.get("source") == "learned":
+        return f"RLPF's own reflex ({candidate or 'learned'})"
+    if candidate == "no reflex":
+        return "no reflex (no candidate extended the passive height)" + own_text
+    t1, t2, theta = (row.get(k) for k in ("reflex_t1_s", "reflex_t2_s", "reflex_theta_r_rad"))
+    shape = ("" if None in (t1, t2, theta) else
+             f": onset {1e3 * float(t1):+.0f} ms from the predicted touchdown, "
+             f"{1e3 * (float(t2) - float(t1)):.0f} ms, {float(theta):.2g} rad")
+    return f"the seed pulse ({candidate or 'a seed'}{shape})" + own_text
+
+
 def envelope_summary(rows: Sequence[Mapping[str, Any]],
-                     layers: Sequence[Mapping[str, Any]]) -> str:
-    """A short narrative (Markdown, 3 to 6 sentences) of the envelope, from the data: what each
-    layer adds (`layer_table` rows), the best stiffness, the learned layer's sources and the
-    flagged points (`envelope_table` rows)."""
+                     layers: Sequence[Mapping[str, Any]],
+                     boundaries: Sequence[Mapping[str, Any]] = ()) -> str:
+    """A short narrative (Markdown, 3 to 7 sentences) of the envelope, from the data: what each
+    layer adds (`layer_table` rows), the best stiffness and the settling boundary
+    (`drake_hopleg.envelope.boundary` records), the learned layer's sources, naming the reflex
+    behind its highest height, and the flagged points (`envelope_table` rows).  Points whose
+    leg does not settle are left out of every comparison."""
     stable = [r for r in rows if r.get("stable") is not False]
     sentences = []
     active = [row["active_gain_cm"] for row in layers if row["active_gain_cm"] is not None]
@@ -151,15 +175,30 @@ def envelope_summary(rows: Sequence[Mapping[str, Any]],
         per_kh = {k: max(_cm(r) for r in stable if r["kh"] == k)
                   for k in kh if any(r["kh"] == k for r in stable)}
         best_kh = max(per_kh, key=per_kh.get)
+        unsettled = sorted({r["kh"] for r in rows if r.get("stable") is False})
+        at_edge = bool(unsettled) and best_kh == min(per_kh) and min(unsettled) < best_kh
         sentences.append(f"The best transmission stiffness is Kh {best_kh:g} N m/rad "
                          f"({per_kh[best_kh]:.1f} cm with its best gains and strategy; "
-                         f"{min(per_kh.values()):.1f} cm at the worst Kh).")
+                         f"{min(per_kh.values()):.1f} cm at the worst Kh)"
+                         + (": the softest Kh at which the leg settles, a stability boundary "
+                            "rather than an optimum" if at_edge else "") + ".")
+    if boundaries:
+        sentences.append("Below the settling boundary the leg does not settle: it lies at Kh "
+                         + "; ".join(f"{b['unsettled_kh']:.0f}-{b['settled_kh']:.0f} N m/rad for "
+                                     f"{b['kp']:g}:{b['kd']:g}" for b in boundaries)
+                         + " (bisected between the grid's stiffnesses).")
     learned = [r for r in rows if r["strategy"] == "learned"]
     if learned:
         own = sum(r.get("source") == "learned" for r in learned)
         text = (f"The learned layer's height is its own RLPF reflex's at {own} of "
                 f"{len(learned)} points and a seed's (the detected reflex's timed equivalent, "
-                f"or no reflex) at {len(learned) - own}, so it is never below no reflex")
+                f"or no reflex) at {len(learned) - own}, so it is never below no reflex; where a "
+                "seed wins, RLPF runs again from it, so the learner is never below its seed")
+        settled = [r for r in learned if r.get("stable") is not False]
+        if settled:
+            top = max(settled, key=_cm)
+            text += (f"; its highest height, {_cm(top):.1f} cm (Kh {top['kh']:g}, "
+                     f"{top['kp']:g}:{top['kd']:g}), is {produced_by(top)}")
         if any(r["strategy"] == "detected" for r in rows):
             below = sum("learned below detected" in (r.get("flags") or "") for r in learned)
             text += f"; it is surely below the contact-triggered reflex at {below} points"

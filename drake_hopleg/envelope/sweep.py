@@ -37,7 +37,8 @@ from drake_hopleg.scenario import Scenario, config_to_yaml, validate
 __all__ = ["POINT_FORMAT", "POINT_TIMEOUT_S", "SweepCacheError", "SweepError", "SweepResult",
            "point_digest", "run_sweep"]
 
-POINT_FORMAT = "drake_hopleg.envelope.point/3"  # 2: two fidelities; 3: seeded learned layer
+POINT_FORMAT = "drake_hopleg.envelope.point/4"  # 2: two fidelities; 3: seeded learned layer;
+# 4: the seeded re-run learns at its seed's edge
 POINT_TIMEOUT_S = 4 * 3600.0  # s without any finished point (a full learned point: minutes)
 _POINT_KEYS = ("format", "point", "settings", "result")
 

@@ -16,8 +16,9 @@ __all__ = ["LAYER_COLUMNS", "TABLE_COLUMNS", "envelope_table", "layer_table",
 TABLE_COLUMNS = ("kh", "kp", "kd", "impedance", "strategy", "safe_height_m", "unsafe_height_m",
                  "safe_at_hi", "unsafe_at_lo", "stable", "binding", "reflex_trigger",
                  "reflex_t1_s", "reflex_t2_s", "reflex_theta_r_rad", "peak_link_torque_nm",
-                 "voltage_saturation_fraction", "source", "learned_safe_height_m", "flags",
-                 "evaluations", "wall_time_s")
+                 "voltage_saturation_fraction", "source", "source_candidate",
+                 "learned_safe_height_m", "seed_safe_height_m", "flags", "evaluations",
+                 "wall_time_s")
 
 LAYER_COLUMNS = ("kh", "passive_only_m", "active_impedance_m", "reflex_m",
                  "active_gain_cm", "reflex_gain_cm", "best_impedance", "best_reflex")
@@ -55,7 +56,9 @@ def envelope_table(records: Iterable[Mapping[str, Any]]) -> list[dict[str, Any]]
             "peak_link_torque_nm": at_safe.get("peak_link_torque"),
             "voltage_saturation_fraction": at_safe.get("voltage_saturation_fraction"),
             "source": r.get("source", ""),
+            "source_candidate": r.get("source_candidate", ""),
             "learned_safe_height_m": r.get("learned_safe_height"),
+            "seed_safe_height_m": r.get("seed_safe_height"),
             "evaluations": r.get("evaluations"), "wall_time_s": r.get("wall_time_s"),
         })
     order = {s: i for i, s in enumerate(STRATEGIES)}

@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from drake_hopleg.claims.stats import PRACTICAL_REDUCTION, Spread
+from drake_hopleg.envelope.summary import produced_by
 from drake_hopleg.trial.safety import (
     ANSWER_DRIVE,
     DRIVE_RULE_TEXT,
@@ -89,7 +90,16 @@ def _claims(out: Path) -> dict[str, Any]:
         counts.setdefault(row["kind"], {}).setdefault(row["verdict"], 0)
         counts[row["kind"]][row["verdict"]] += 1
     result["verdicts"] = counts
+    # The verdicts that flip within +/- 50 % of their threshold, with the verdict at it.
+    result["marginal"] = {row["claim_id"]: row.get("qualifier", "") for row in rows
+                          if row["verdict"] == "MARGINAL"}
     return result
+
+
+def _envelope_row(row: Mapping[str, str]) -> dict[str, Any]:
+    """An envelope.csv row with its numbers as floats (None when empty)."""
+    return {k: (None if v == "" else _float(v) if k.endswith(("_m", "_s", "_rad")) else v)
+            for k, v in row.items()}
 
 
 def _envelope(out: Path) -> dict[str, Any]:
@@ -105,12 +115,22 @@ def _envelope(out: Path) -> dict[str, Any]:
         if math.isfinite(height) and height > best.get(strategy, {}).get("height", -1.0):
             best[strategy] = dict(height=height, kh=_float(row["kh"]),
                                   impedance=f"{_float(row['kp']):g}:{_float(row['kd']):g}")
+            if strategy == "learned":  # which reflex produced it: the learner's or a seed
+                best[strategy].update(
+                    source=row.get("source", ""), source_candidate=row.get("source_candidate",
+                                                                           ""),
+                    learned_height=_float(row.get("learned_safe_height_m")),
+                    produced_by=produced_by(_envelope_row(row)))
     passive = [_float(r.get("passive_only_m")) for r in _read_csv(out / "envelope" /
                                                                   "layers.csv")]
     passive = [p for p in passive if math.isfinite(p)]
     if passive:
         best["passive"] = dict(height=max(passive), kh=math.nan, impedance="passive")
-    return dict(envelope=best)
+    boundaries = (_read_json(out / "envelope" / "settling_boundary.json") or {}).get(
+        "boundaries", [])
+    return dict(envelope=best, settling_boundaries=[
+        dict(impedance=f"{b['kp']:g}:{b['kd']:g}", unsettled_kh=b["unsettled_kh"],
+             settled_kh=b["settled_kh"]) for b in boundaries])
 
 
 def _drive(out: Path) -> dict[str, Any]:
@@ -176,7 +196,8 @@ def _height(entry: Mapping[str, Any] | None) -> str:
     if not entry:
         return "n/a"
     where = "" if not math.isfinite(_float(entry.get("kh"))) else \
-        f" (Kh {entry['kh']:g}, Kp:Kd {entry['impedance']})"
+        f" (Kh {entry['kh']:g}, Kp:Kd {entry['impedance']}" + (
+            f"; {entry['produced_by']}" if entry.get("produced_by") else "") + ")"
     return f"{100 * entry['height']:.1f} cm{where}"
 
 
@@ -366,7 +387,26 @@ def _section_notes(stage: str, out: Path) -> list[str]:
              or k.endswith("safe_seeds")})]
     if stage == "claims":
         h = _claims(Path(out))
-        return [line.removeprefix("- ") for line in headline_lines(h) if "verdicts" in line]
+        text = [line.removeprefix("- ") for line in headline_lines(h) if "verdicts" in line]
+        if h.get("marginal"):
+            text.append("MARGINAL (the verdict flips within +/- 50 % of its threshold): "
+                        + "; ".join(f"{k} ({v})" for k, v in h["marginal"].items()) + ".")
+        return text
+    if stage == "envelope":
+        h = _envelope(Path(out))
+        env = h.get("envelope") or {}
+        text = []
+        if env.get("learned"):
+            e = env["learned"]
+            text.append(f"The learned layer's highest safe drop, {100 * e['height']:.1f} cm "
+                        f"(Kh {e['kh']:g}, Kp:Kd {e['impedance']}), is "
+                        f"{e.get('produced_by') or 'its own reflex'}.")
+        if h.get("settling_boundaries"):
+            text.append("Below these stiffnesses the leg does not settle (the settling "
+                        "boundary, bisected): " + "; ".join(
+                            f"Kh {b['unsettled_kh']:.0f}-{b['settled_kh']:.0f} N m/rad for "
+                            f"{b['impedance']}" for b in h["settling_boundaries"]) + ".")
+        return text
     if stage == "prediction":
         data = _read_json(folder / "prediction_robustness.json")
         rows = (data or {}).get("rows", [])
