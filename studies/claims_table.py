@@ -25,7 +25,11 @@ the table follows.
 
 The raw evidence (metrics of every run, the reflexes) is saved as evidence.json before the table.
 Verdicts: PASS = reproduced; FAIL = contradicted; DIFFERS = direction holds or cannot be tested
-here, the number does not, or the statistical rule is inconclusive.
+here, the number does not, or the statistical rule is inconclusive; MARGINAL = the verdict flips
+when its threshold (the practical reduction, a tolerance) moves within +/- 50 % of itself
+(drake_hopleg.claims.verdicts): every threshold-based row shows its margin and sensitivity.
+The free-fall checks simulate the flight from release (every trial otherwise starts from the
+closed-form fall they are checked against).
 """
 
 from __future__ import annotations

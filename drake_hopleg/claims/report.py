@@ -89,8 +89,9 @@ def claims_markdown(rows: Sequence[ClaimRow], *, title: str = DEFAULT_TITLE,
     lines += table(claims)
     if checks:
         lines += ["", f"Claims: {_counts(claims)}", "", "## Free-fall checks", "",
-                  "The model's touchdown against the closed form t = sqrt(2 h / g) the paper "
-                  "uses to predict the impact: arithmetic more than a claim, so counted apart. "
+                  "The model's touchdown, its flight simulated from release, against the "
+                  "closed form t = sqrt(2 h / g) the paper uses to predict the impact: "
+                  "arithmetic more than a claim, so counted apart. "
                   f"\"{NOT_STATED}\" marks a number the paper does not give.", ""]
         lines += table(checks, "F")
         lines += ["", f"Free-fall checks: {_counts(checks)}"]

@@ -180,8 +180,9 @@ def envelope_summary(rows: Sequence[Mapping[str, Any]],
         sentences.append(f"The best transmission stiffness is Kh {best_kh:g} N m/rad "
                          f"({per_kh[best_kh]:.1f} cm with its best gains and strategy; "
                          f"{min(per_kh.values()):.1f} cm at the worst Kh)"
-                         + (": the softest Kh at which the leg settles, a stability boundary "
-                            "rather than an optimum" if at_edge else "") + ".")
+                         + (": the softest Kh of the grid at which the leg settles, a "
+                            "stability boundary rather than an optimum" if at_edge else "")
+                         + ".")
     if boundaries:
         sentences.append("Below the settling boundary the leg does not settle: it lies at Kh "
                          + "; ".join(f"{b['unsettled_kh']:.0f}-{b['settled_kh']:.0f} N m/rad for "
