@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from drake_hopleg.claims.stats import PRACTICAL_REDUCTION, Spread
+from drake_hopleg.envelope.summary import produced_by
 from drake_hopleg.reproduce.sentences import (  # CANNOT_SAY: kept importable from here
     CANNOT_SAY,  # noqa: F401
     cannot_say,
@@ -90,7 +91,16 @@ def _claims(out: Path) -> dict[str, Any]:
         counts.setdefault(row["kind"], {}).setdefault(row["verdict"], 0)
         counts[row["kind"]][row["verdict"]] += 1
     result["verdicts"] = counts
+    # The verdicts that flip within +/- 50 % of their threshold, with the verdict at it.
+    result["marginal"] = {row["claim_id"]: row.get("qualifier", "") for row in rows
+                          if row["verdict"] == "MARGINAL"}
     return result
+
+
+def _envelope_row(row: Mapping[str, str]) -> dict[str, Any]:
+    """An envelope.csv row with its numbers as floats (None when empty)."""
+    return {k: (None if v == "" else _float(v) if k.endswith(("_m", "_s", "_rad")) else v)
+            for k, v in row.items()}
 
 
 def _envelope(out: Path) -> dict[str, Any]:
@@ -106,12 +116,22 @@ def _envelope(out: Path) -> dict[str, Any]:
         if math.isfinite(height) and height > best.get(strategy, {}).get("height", -1.0):
             best[strategy] = dict(height=height, kh=_float(row["kh"]),
                                   impedance=f"{_float(row['kp']):g}:{_float(row['kd']):g}")
+            if strategy == "learned":  # which reflex produced it: the learner's or a seed
+                best[strategy].update(
+                    source=row.get("source", ""), source_candidate=row.get("source_candidate",
+                                                                           ""),
+                    learned_height=_float(row.get("learned_safe_height_m")),
+                    produced_by=produced_by(_envelope_row(row)))
     passive = [_float(r.get("passive_only_m")) for r in _read_csv(out / "envelope" /
                                                                   "layers.csv")]
     passive = [p for p in passive if math.isfinite(p)]
     if passive:
         best["passive"] = dict(height=max(passive), kh=math.nan, impedance="passive")
-    return dict(envelope=best)
+    boundaries = (_read_json(out / "envelope" / "settling_boundary.json") or {}).get(
+        "boundaries", [])
+    return dict(envelope=best, settling_boundaries=[
+        dict(impedance=f"{b['kp']:g}:{b['kd']:g}", unsettled_kh=b["unsettled_kh"],
+             settled_kh=b["settled_kh"]) for b in boundaries])
 
 
 def _drive(out: Path) -> dict[str, Any]:
@@ -177,7 +197,8 @@ def _height(entry: Mapping[str, Any] | None) -> str:
     if not entry:
         return "n/a"
     where = "" if not math.isfinite(_float(entry.get("kh"))) else \
-        f" (Kh {entry['kh']:g}, Kp:Kd {entry['impedance']})"
+        f" (Kh {entry['kh']:g}, Kp:Kd {entry['impedance']}" + (
+            f"; {entry['produced_by']}" if entry.get("produced_by") else "") + ")"
     return f"{100 * entry['height']:.1f} cm{where}"
 
 
@@ -370,7 +391,26 @@ def _section_notes(stage: str, out: Path) -> list[str]:
         return list((_read_json(folder / "identification.json") or {}).get("summary", []))
     if stage == "claims":
         h = _claims(Path(out))
-        return [line.removeprefix("- ") for line in headline_lines(h) if "verdicts" in line]
+        text = [line.removeprefix("- ") for line in headline_lines(h) if "verdicts" in line]
+        if h.get("marginal"):
+            text.append("MARGINAL (the verdict flips within +/- 50 % of its threshold): "
+                        + "; ".join(f"{k} ({v})" for k, v in h["marginal"].items()) + ".")
+        return text
+    if stage == "envelope":
+        h = _envelope(Path(out))
+        env = h.get("envelope") or {}
+        text = []
+        if env.get("learned"):
+            e = env["learned"]
+            text.append(f"The learned layer's highest safe drop, {100 * e['height']:.1f} cm "
+                        f"(Kh {e['kh']:g}, Kp:Kd {e['impedance']}), is "
+                        f"{e.get('produced_by') or 'its own reflex'}.")
+        if h.get("settling_boundaries"):
+            text.append("Below these stiffnesses the leg does not settle (the settling "
+                        "boundary, bisected): " + "; ".join(
+                            f"Kh {b['unsettled_kh']:.0f}-{b['settled_kh']:.0f} N m/rad for "
+                            f"{b['impedance']}" for b in h["settling_boundaries"]) + ".")
+        return text
     if stage == "prediction":
         data = _read_json(folder / "prediction_robustness.json")
         rows = (data or {}).get("rows", [])
@@ -413,21 +453,7 @@ def _section_notes(stage: str, out: Path) -> list[str]:
         return [f"{v.split(':', 1)[0]}: {v.split('->', 1)[1].split('.', 1)[0].strip()}."
                 for v in verdicts if "->" in v]
     if stage == "delays":
-        rows = (_read_json(folder / "sensor_actuator_delays.json") or {}).get("rows", [])
-        text = []
-        for case in CASES:
-            parts = []
-            for kind in sorted({r["kind"] for r in rows}):
-                mine = [r for r in rows if r["case"] == case and r["kind"] == kind
-                        and r["tau_fixed"] is not None]
-                if mine:
-                    worst = max(mine, key=lambda r: r["delay_ms"])
-                    parts.append(f"a {worst['delay_ms']:.0f} ms {kind} delay gives tau* "
-                                 f"{worst['tau_fixed']:.0f} N m with the fixed reflex (no "
-                                 f"reflex {worst['tau_none']:.0f})")
-            if parts:
-                text.append(f"{case}: " + "; ".join(parts) + ".")
-        return text
+        return _delay_notes(_read_json(folder / "sensor_actuator_delays.json") or {})
     if stage == "detection":
         data = _read_json(folder / "impact_detection.json")
         grounds = (data or {}).get("grounds", [])
@@ -435,6 +461,52 @@ def _section_notes(stage: str, out: Path) -> list[str]:
                 f"{1e3 * data['paper_lead']:.0f} ms)." for g in grounds
                 if math.isfinite(_float(g.get("lead")))]
     return []
+
+
+def _delay_notes(data: Mapping[str, Any]) -> list[str]:
+    """The delays stage in a few sentences: per case, tau* at zero delay and at the largest
+    sensing and actuation delay with the fixed reflex, without a reflex and re-learned (with
+    the trial that found it: trial 0 is the learner's prior, no reflex), and the largest
+    difference between the two kinds of delay."""
+    rows = data.get("rows", [])
+
+    def tau(r: Mapping[str, Any], key: str, failed: str | None = None) -> str:
+        value = _float(r.get(key))
+        if not math.isfinite(value):
+            return "n/a"
+        return f"{value:.0f} N m" + (", a failed drop: the impedance loop limit-cycles"
+                                      if failed and r.get(failed) else "")
+
+    text = []
+    for case in CASES:
+        mine = [r for r in rows if r["case"] == case]
+        if not mine:
+            continue
+        zero = next((r for r in mine if r["delay_ms"] == 0.0), None)
+        parts = []
+        for kind in ("sensing", "actuation"):
+            kinds = [r for r in mine if r["kind"] == kind]
+            if not kinds:
+                continue
+            worst = max(kinds, key=lambda r: r["delay_ms"])
+            part = (f"{tau(worst, 'tau_fixed', 'failed_fixed')} at a {worst['delay_ms']:.0f} ms "
+                    f"{kind} delay (no reflex {tau(worst, 'tau_none', 'failed_none')}")
+            if worst.get("reason_relearned"):
+                part += "; so not re-learned"
+            elif worst.get("relearned_trial") is not None:
+                part += (f"; re-learned {tau(worst, 'tau_relearned')}, found at trial "
+                         f"{worst['relearned_trial']}")
+            parts.append(part + ")")
+        if parts:
+            start = f"from {tau(zero, 'tau_fixed')} at no delay " if zero else ""
+            text.append(f"{case}: with the reflex learned at zero delay tau* goes {start}to "
+                        + " and to ".join(parts) + ".")
+    diff = _float(data.get("max_difference_sensing_vs_actuation"))
+    if math.isfinite(diff):
+        text.append(f"A sensing delay holds back the measurements but not the reflex, which the "
+                    f"controller computes itself; an actuation delay holds back the reflex too: "
+                    f"the two differ by up to {diff:.0f} N m.")
+    return text
 
 
 # The drive each stage's results were computed with (the drive rule, `trial.safety`).
