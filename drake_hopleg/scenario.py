@@ -101,6 +101,10 @@ class LegConfig:
                                          "instead of driving the leg through the floor")
 
 
+# The motor winding's connection (`MotorConfig.winding`).
+WINDINGS = ("driven", "shorted", "open")
+
+
 @dataclass
 class MotorConfig:
     """Brushless DC motor M1, Kollmorgen RBE-01810-A (eq. 3)."""
@@ -113,6 +117,11 @@ class MotorConfig:
                                doc="winding resistance R")
     inductance: float = _param(0.9e-3, unit="H", tag="[P]", lo=0.0, hi=1.0, lo_open=True,
                                doc="winding inductance L (L/R = 0.74 ms)")
+    winding: str = field(default="driven", metadata=dict(
+        unit="-", tag="[A]", lo=None, hi=None, choices=WINDINGS,
+        doc="'driven': the controller's voltage; 'shorted': 0 V across the winding (the "
+            "back-EMF current brakes the rotor); 'open': no current (i = 0, the series "
+            "spring's motor end is a free rotor): the passive legs of the ablation"))
 
 
 @dataclass

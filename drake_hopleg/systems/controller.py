@@ -27,11 +27,18 @@ _NEVER = -1.0
 
 
 def controller_params_vector(controller: ControllerConfig, motor: MotorConfig) -> np.ndarray:
-    """The numeric-parameter vector of `ImpedanceController` (current_limit = inf when off)."""
+    """The numeric-parameter vector of `ImpedanceController` (current_limit = inf when off).
+
+    A shorted or open winding (motor.winding != "driven") gets 0 V whatever the law asks:
+    voltage_limit = 0 and no current clamp (the clamp's band around the back-EMF would let a
+    voltage through)."""
     c = controller
     current_limit = c.current_limit if c.current_limit_enabled else math.inf
+    voltage_limit = c.voltage_limit
+    if motor.winding != "driven":
+        voltage_limit, current_limit = 0.0, math.inf
     return np.array([c.position_stiffness, c.position_damping, c.torque_kp, c.torque_ki,
-                     c.knee_reference, c.voltage_limit, current_limit,
+                     c.knee_reference, voltage_limit, current_limit,
                      motor.back_emf_constant, motor.resistance,
                      delay_samples(c.sensor_delay, c.period),
                      delay_samples(c.actuation_delay, c.period)])

@@ -17,9 +17,12 @@ MotorParams = namedview(
 
 
 def motor_params_vector(motor: MotorConfig) -> np.ndarray:
-    """The numeric-parameter vector of `DcMotor` for a `MotorConfig`."""
-    return np.array([motor.torque_constant, motor.back_emf_constant, motor.resistance,
-                     motor.inductance])
+    """The numeric-parameter vector of `DcMotor` for a `MotorConfig`.  An open winding
+    (motor.winding = "open") has K_t = K_w = 0: with the 0 V of `controller_params_vector` the
+    current stays exactly 0 and the motor exerts no torque."""
+    coupled = 0.0 if motor.winding == "open" else 1.0
+    return np.array([coupled * motor.torque_constant, coupled * motor.back_emf_constant,
+                     motor.resistance, motor.inductance])
 
 
 class DcMotor(LeafSystem):
