@@ -226,6 +226,61 @@ def test_the_summary_numbers_are_the_stages_numbers(tmp_path: Path) -> None:
     assert "no reflex found" not in summary.summary_markdown(h)
 
 
+def _fake_ablation(out: Path) -> None:
+    """ablation/ablation.json with known rows (compliant: the contact-triggered reflex is the
+    first safe means on the current-limited drive; on the paper's drive it is not)."""
+    def row(case, variant, drive, tau, safe, height, current=17.0, holds=True):
+        return dict(case=case, variant=variant, drive=drive, tau_star=tau,
+                    motor_torque_at_link=160 * 0.0855 * current, current=current, safe=safe,
+                    holds=holds, safe_height=height, safe_at_hi=False)
+    passive, cl, un = "passive (no drive)", "current-limited", "unlimited"
+    rows = [row("compliant", "shorted", passive, 155.0, False, 0.109),
+            row("compliant", "open", passive, 130.0, False, 0.172, holds=False),
+            row("compliant", "impedance", cl, 180.0, False, 0.078),
+            row("compliant", "impedance", un, 178.0, False, 0.016, current=28.4),
+            row("compliant", "learned", cl, 119.0, True, 0.236),
+            row("compliant", "learned", un, 106.0, False, 0.026, current=40.6),
+            row("compliant", "detected", cl, 108.0, True, 0.223),
+            row("rigid", "shorted", passive, 270.0, False, 0.025),
+            row("rigid", "learned", cl, 190.0, False, 0.061)]
+    (out / "ablation").mkdir()
+    (out / "ablation" / "ablation.json").write_text(json.dumps(dict(
+        rows=rows, quick=False, drop_height=0.2, paper_drive=un, answer_drive=cl)))
+    (out / "reflex_map").mkdir()
+    (out / "reflex_map" / "reflex_map.json").write_text(json.dumps(dict(plateaus=[
+        dict(case="compliant", trigger="time", tolerance=0.01, theta_lo=0.23, theta_hi=0.6,
+             onset_lo=-0.004, onset_hi=0.006)])))
+
+
+def test_the_answer_names_what_protects_from_the_ablation(tmp_path: Path) -> None:
+    _fake_run(tmp_path)
+    _fake_ablation(tmp_path)
+    h = summary.collect_headline(tmp_path)
+    assert h["headline_format"] == summary.HEADLINE_FORMAT
+    answer = summary.answer_sentences(h)
+    # The first safe means, passive first, is the learned reflex; on the paper's drive it is
+    # unsafe (40.6 A), so the answer names the current-limited drive.
+    assert answer[0].startswith("**What protects the compliant leg is a learned timed "
+                                "retraction reflex through a current-limited drive.**")
+    assert "series compliance alone (motor shorted): 155 N m, unsafe at 20 cm, safe up to " \
+           "10.9 cm" in answer[0]
+    assert "impedance alone (the paper's gains, no reflex): 180 N m, unsafe" in answer[0]
+    assert "41 A" in answer[0] and "rigid leg is protected by none (0 of 2 rows" in answer[0]
+    lines = "\n".join(summary.headline_lines(h))
+    assert "motor open 130 N m unsafe (collapses), 17.2 cm" in lines
+    # A degenerate interval says what it means: the rigid seeds all give 186 N m.
+    assert "rigid 186 N m: all 4 seeds reach the same plateau" in lines
+    assert "[186, 186]" not in lines
+    # The plateau's extent from the reflex map, where it exists.
+    h["compliant_best"] = dict(n=10, median=103.0, lo=102.9, hi=103.1)
+    assert "spans theta_r 0.23-0.60 rad and onsets -4 to +6 ms" in "\n".join(
+        summary.headline_lines(h))
+    # The block of a format-1 headline (before the ablation) is what it was.
+    old = {k: v for k, v in h.items() if k not in ("headline_format", "ablation",
+                                                      "reflex_plateaus")}
+    assert "**Yes, for the compliant leg.**" in summary.readme_block(old)
+
+
 def test_the_readme_results_block_is_the_committed_summary() -> None:
     readme = (ROOT / "README.md").read_text(encoding="utf-8")
     headline = json.loads((ROOT / summary.README_HEADLINE).read_text(encoding="utf-8"))
@@ -234,4 +289,6 @@ def test_the_readme_results_block_is_the_committed_summary() -> None:
     assert block == summary.readme_block(headline, figure=summary.README_FIGURE)
     assert (ROOT / summary.README_FIGURE).stat().st_size > 10_000
     assert not headline.get("quick", False)
-    assert re.search(r"\*\*(Yes|No|Partly), for the compliant leg\.\*\*", block)
+    assert re.search(r"\*\*((Yes|No|Partly), for the compliant leg|What protects the "
+                     r"compliant leg is .*|Series compliance alone .*|No means tested .*)\.\*\*",
+                     block)

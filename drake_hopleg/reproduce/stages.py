@@ -116,6 +116,10 @@ STAGES: tuple[Stage, ...] = (
           module="drake_hopleg.studies.drive_limits", outputs=("summary.md", "drive.json"),
           after=("fig7", "claims"), reflex_from="fig7",
           dirs_from=(("--claims-dir", "claims"),), takes_workers=True, weight=1.0),
+    Stage("ablation", "What protects the leg: the ablation (passive, position, impedance, "
+          "reflexes; both drives)", module="drake_hopleg.studies.protection_ablation",
+          outputs=("ablation.json", "ablation.png", "summary.md"), takes_workers=True,
+          weight=4.0),
     Stage("playback", "Meshcat playbacks of the drops (HTML)", builtin="playback",
           outputs=("*.html",), after=("fig7", "fig8_9")),
     Stage("diagram", "The drop diagram", builtin="diagram", outputs=("drop_diagram.svg",)),
