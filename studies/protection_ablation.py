@@ -83,6 +83,9 @@ VARIANTS = (
     Variant("detected", "+ contact-triggered reflex", strategy="detected"),
 )
 VARIANT_BY_NAME = {v.name: v for v in VARIANTS}
+SHORT_LABELS = {"shorted": "passive\nshorted", "open": "passive\nopen",
+                "position": "stiff\nposition", "impedance": "impedance\n(paper)",
+                "learned": "+ learned\ntimed reflex", "detected": "+ contact-\ntriggered"}
 # The envelope's search in --quick: 3 cm tolerance up to 40 cm, 6 RLPF trials, no seeds.
 QUICK_SETTINGS = SweepSettings(hi=0.4, tol=0.03, learning_trials=6, detected_theta_grid=(0.2,),
                                check_stability=False, learned_seeds=False)
@@ -329,7 +332,7 @@ def plot(data: dict[str, Any], out: Path) -> list[Path]:
     rows = data["rows"]
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.8))
     names = [v.name for v in VARIANTS]
-    labels = [v.label.replace(", ", ",\n").replace(" (", "\n(") for v in VARIANTS]
+    labels = [SHORT_LABELS[v.name] for v in VARIANTS]
     series = [(case, drive) for case in CASES for drive in (PAPER_DRIVE.name,
                                                             ANSWER_DRIVE.name)]
     width = 0.8 / len(series)
@@ -352,13 +355,16 @@ def plot(data: dict[str, Any], out: Path) -> list[Path]:
     axes[0].set_ylabel("peak link torque tau* at 20 cm [N m]")
     axes[1].set_ylabel("highest safe drop (all three limits) [cm]")
     for ax in axes:
-        ax.set_xticks(x, labels, fontsize=7)
+        ax.set_xticks(x, labels, fontsize=8)
         ax.grid(axis="y", alpha=0.3)
-    axes[0].legend(fontsize=7, loc="upper left")
+    handles, names_ = axes[0].get_legend_handles_labels()
+    fig.legend(handles, names_, fontsize=7, loc="lower center", ncol=5)
+    fig.subplots_adjust(bottom=0.2)
     fig.suptitle("What protects the leg (beyond the paper): passive rows have no drive "
                  "(the same for both); hatched = the paper's voltage-limited drive",
                  fontsize=9)
-    return study.finish_figure(fig, out, "ablation", dpi=130)
+    fig.tight_layout(rect=(0, 0.07, 1, 0.95))
+    return study.finish_figure(fig, out, "ablation", dpi=130, tight=False)
 
 
 def write_summary(data: dict[str, Any], out: Path) -> Path:

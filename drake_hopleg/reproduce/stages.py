@@ -120,6 +120,14 @@ STAGES: tuple[Stage, ...] = (
           "reflexes; both drives)", module="drake_hopleg.studies.protection_ablation",
           outputs=("ablation.json", "ablation.png", "summary.md"), takes_workers=True,
           weight=4.0),
+    Stage("reflex_map", "The reflex's mechanism: tau* over the reflex box, the drive at its "
+          "clamp", module="drake_hopleg.studies.reflex_map",
+          outputs=("reflex_map.json", "reflex_map.png", "summary.md"), takes_workers=True,
+          weight=2.0),
+    Stage("drive_size", "The drive it takes: the highest safe drop vs the current limit and "
+          "the gearbox rating", module="drake_hopleg.studies.drive_size",
+          outputs=("drive_size.json", "drive_size.png", "summary.md"), takes_workers=True,
+          weight=3.0),
     Stage("playback", "Meshcat playbacks of the drops (HTML)", builtin="playback",
           outputs=("*.html",), after=("fig7", "fig8_9")),
     Stage("diagram", "The drop diagram", builtin="diagram", outputs=("drop_diagram.svg",)),
