@@ -17,7 +17,6 @@ A missing stage leaves its numbers out (None) and says so.
 from __future__ import annotations
 
 import csv
-import json
 import math
 import statistics
 from collections.abc import Mapping
@@ -25,6 +24,14 @@ from pathlib import Path
 from typing import Any
 
 from drake_hopleg.claims.stats import PRACTICAL_REDUCTION, Spread
+from drake_hopleg.reproduce.protection import (
+    ablation_lines,
+    ablation_sentence,
+    plateau_text,
+    protection_headline,
+)
+from drake_hopleg.reproduce.protection import as_float as _float
+from drake_hopleg.reproduce.protection import read_json as _read_json
 from drake_hopleg.trial.safety import (
     ANSWER_DRIVE,
     DRIVE_RULE_TEXT,
@@ -40,13 +47,9 @@ README_END = "<!-- results:end -->"
 # baseline's by more than this [-] (0.005 in reward is about 5 N m of tau* near 150 N m).
 OPTIMIZER_MARGIN = 0.005
 CASES = ("compliant", "rigid")
-
-
-def _read_json(path: Path) -> Any:
-    try:
-        return json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError):
-        return None
+# The headline's format: 2 = with the ablation's answer; a format-1 headline (written before
+# the ablation existed, e.g. a committed docs/results/summary.json) renders as it did then.
+HEADLINE_FORMAT = 2
 
 
 def _read_csv(path: Path) -> list[dict[str, str]]:
@@ -55,13 +58,6 @@ def _read_csv(path: Path) -> list[dict[str, str]]:
             return list(csv.DictReader(handle))
     except OSError:
         return []
-
-
-def _float(text: Any) -> float:
-    try:
-        return float(text)
-    except (TypeError, ValueError):
-        return math.nan
 
 
 def _spread(values: list[float]) -> dict[str, float] | None:
@@ -149,121 +145,13 @@ def _fig7(out: Path) -> dict[str, Any]:
                                                         default=0))
 
 
-# The ablation's rows the answer names, in the order of the means added (passive first).
-ABLATION_MEANS = (("shorted", "series compliance alone (motor shorted)"),
-                  ("impedance", "impedance alone (the paper's gains, no reflex)"),
-                  ("learned", "a learned timed retraction reflex"),
-                  ("detected", "a contact-triggered retraction reflex"))
-# The headline's format: 2 = with the ablation's answer; a format-1 headline (written before
-# the ablation existed, e.g. a committed docs/results/summary.json) renders as it did then.
-HEADLINE_FORMAT = 2
-
-
-def _ablation(out: Path) -> dict[str, Any]:
-    data = _read_json(out / "ablation" / "ablation.json")
-    if not data or not data.get("rows"):
-        return {}
-    keep = ("tau_star", "motor_torque_at_link", "current", "safe", "holds", "safe_height",
-            "safe_at_hi")
-    rows = [{"case": r["case"], "variant": r["variant"], "drive": r["drive"],
-             **{k: r.get(k) for k in keep}} for r in data["rows"]]
-    return dict(ablation=dict(rows=rows, quick=bool(data.get("quick")),
-                              drop_height=data.get("drop_height"),
-                              paper_drive=data.get("paper_drive", PAPER_DRIVE.name),
-                              answer_drive=data.get("answer_drive", ANSWER_DRIVE.name)))
-
-
-def _drive_size(out: Path) -> dict[str, Any]:
-    data = _read_json(out / "drive_size" / "drive_size.json")
-    if not data:
-        return {}
-    return dict(drive_size={k: data.get(k) for k in ("current_curve", "torque_curve",
-                                                     "current_limit", "link_torque_limit",
-                                                     "momentary_rating", "quick")})
-
-
-def _reflex_map(out: Path) -> dict[str, Any]:
-    data = _read_json(out / "reflex_map" / "reflex_map.json")
-    if not data or not data.get("plateaus"):
-        return {}
-    return dict(reflex_plateaus=data["plateaus"])
-
-
 def collect_headline(out: Path) -> dict[str, Any]:
     """The headline numbers of the run in `out` (module doc); JSON-able."""
     headline: dict[str, Any] = dict(question=QUESTION, answer_drive=ANSWER_DRIVE.name,
                                     drive_rule=DRIVE_RULE_TEXT, headline_format=HEADLINE_FORMAT)
-    for part in (_claims, _envelope, _drive, _fig7, _ablation, _drive_size, _reflex_map):
+    for part in (_claims, _envelope, _drive, _fig7, protection_headline):
         headline.update(part(Path(out)))
     return headline
-
-
-def _ablation_row(h: Mapping[str, Any], case: str, variant: str,
-                  drive: str | None = None) -> Mapping[str, Any] | None:
-    """The ablation's row of a leg and means (on `drive`; the passive rows have none)."""
-    for row in (h.get("ablation") or {}).get("rows", []):
-        if row["case"] == case and row["variant"] == variant and (
-                drive is None or row["drive"] == drive or variant in ("shorted", "open")):
-            return row
-    return None
-
-
-def _cm(height: Any, at_hi: Any = False) -> str:
-    if height is None or not math.isfinite(_float(height)):
-        return "none"
-    return f"{100 * float(height):.1f} cm" + (" or more" if at_hi else "")
-
-
-def _verdict(row: Mapping[str, Any]) -> str:
-    return (f"{row['tau_star']:.0f} N m, {'safe' if row['safe'] else 'unsafe'} at "
-            f"20 cm, safe up to {_cm(row['safe_height'], row.get('safe_at_hi'))}")
-
-
-def protecting_means(h: Mapping[str, Any], case: str = "compliant") -> str | None:
-    """The first means of `ABLATION_MEANS` (passive first) whose 20 cm drop of `case` is safe
-    on the answer's drive (None: none is)."""
-    for variant, _ in ABLATION_MEANS:
-        row = _ablation_row(h, case, variant, ANSWER_DRIVE.name)
-        if row is not None and row["safe"]:
-            return variant
-    return None
-
-
-def ablation_sentence(h: Mapping[str, Any]) -> str:
-    """The answer's first sentence: what protects the leg, by how much (the ablation's rows of
-    the compliant leg on the answer's drive; the rule: the first means, passive first, whose
-    20 cm drop is safe, and whether the paper's drive would do)."""
-    named = protecting_means(h)
-    names = dict(ABLATION_MEANS)
-    paper = None if named is None else _ablation_row(h, "compliant", named, PAPER_DRIVE.name)
-    if named is None:
-        lead = "**No means tested protects the leg at 20 cm.**"
-    elif named == "shorted":
-        lead = "**Series compliance alone protects the compliant leg.**"
-    else:
-        drive = ("through a current-limited drive" if paper is not None and not paper["safe"]
-                 else "on either drive")
-        lead = (f"**What protects the compliant leg is {names[named]} "
-                f"{drive}.**")
-    parts = []
-    for variant, name in ABLATION_MEANS:
-        row = _ablation_row(h, "compliant", variant, ANSWER_DRIVE.name)
-        if row is not None:
-            parts.append(f"{name}: {_verdict(row)}")
-    text = (f"{lead} Peak link torque tau* at the 20 cm drop against the gearbox's limit, "
-            f"and the highest safe drop ({ANSWER_DRIVE.name} drive for the active rows): "
-            + "; ".join(parts) + ".")
-    if paper is not None and not paper["safe"]:
-        text += (f" The same reflex on the paper's voltage-limited drive: tau* "
-                 f"{paper['tau_star']:.0f} N m but {paper['current']:.0f} A (N Kt i "
-                 f"{paper['motor_torque_at_link']:.0f} N m at the link): the motor is not "
-                 f"protected.")
-    rigid = [r for r in (h.get("ablation") or {}).get("rows", []) if r["case"] == "rigid"]
-    if rigid:
-        best = min(rigid, key=lambda r: r["tau_star"])
-        text += (f" The rigid leg is protected by none ({sum(r['safe'] for r in rigid)} of "
-                 f"{len(rigid)} rows safe; its least tau* {best['tau_star']:.0f} N m).")
-    return text
 
 
 # An interval of tau* over seeds narrower than this [N m] is no interval: the seeds reached the
@@ -286,17 +174,6 @@ def _tau(spread: Mapping[str, float] | None, *, plateau: str | None = None) -> s
             f"(n = {spread['n']})")
 
 
-def _plateau_text(h: Mapping[str, Any], case: str, trigger: str = "time") -> str:
-    """"; the plateau spans ..." from the reflex map (format 2), "" without it."""
-    for p in h.get("reflex_plateaus") or []:
-        if p.get("case") == case and p.get("trigger", "time") == trigger:
-            return (f"; the plateau (tau* within {100 * p['tolerance']:g} % of the optimum) "
-                    f"spans theta_r {p['theta_lo']:.2f}-{p['theta_hi']:.2f} rad and onsets "
-                    f"{1e3 * p['onset_lo']:+.0f} to {1e3 * p['onset_hi']:+.0f} ms from the "
-                    f"predicted impact")
-    return ""
-
-
 def _pct(x: float) -> str:
     text = f"{100 * x:+.1f} %"
     return "0.0 %" if text in ("+0.0 %", "-0.0 %") else text
@@ -317,7 +194,7 @@ def headline_lines(h: Mapping[str, Any]) -> list[str]:
 
     def tau(case: str, kind: str) -> str:
         trigger = "time" if kind == "best" else "contact"
-        plateau = _plateau_text(h, case, trigger) if current else None
+        plateau = plateau_text(h, case, trigger) if current else None
         return _tau(h.get(f"{case}_{kind}"), plateau=plateau)
 
     if current:
@@ -372,42 +249,6 @@ def headline_lines(h: Mapping[str, Any]) -> list[str]:
     return lines
 
 
-def ablation_lines(h: Mapping[str, Any]) -> list[str]:
-    """The ablation's and the drive size's headline lines (format 2; [] without them)."""
-    lines = []
-    ablation = h.get("ablation") or {}
-    names = {"shorted": "motor shorted", "open": "motor open", "position": "stiff position",
-             "impedance": "impedance", "learned": "+ learned reflex",
-             "detected": "+ contact-triggered reflex"}
-    for case in CASES:
-        rows = [r for r in ablation.get("rows", []) if r["case"] == case
-                and r["drive"] in (ANSWER_DRIVE.name, "passive (no drive)")]
-        if rows:
-            lines.append(
-                f"- **ablation, {case} leg** (20 cm: tau\\*, safe; highest safe drop; "
-                f"{ANSWER_DRIVE.name} drive for the active rows): "
-                + "; ".join(f"{names.get(r['variant'], r['variant'])} {r['tau_star']:.0f} N m"
-                            f" {'safe' if r['safe'] else 'unsafe'}"
-                            f"{'' if r.get('holds', True) else ' (collapses)'}, "
-                            f"{_cm(r['safe_height'], r.get('safe_at_hi'))}" for r in rows) + ".")
-    size = h.get("drive_size") or {}
-    for key, what, unit in (("current_curve", "the drive's current limit", "A"),
-                            ("torque_curve", "the link-torque limit", "N m")):
-        curve = size.get(key) or []
-        for case in CASES:
-            points = [p for p in curve if p["case"] == case]
-            if points:
-                lines.append(
-                    f"- **highest safe drop vs {what}, {case}** (learned reflex): "
-                    + ", ".join(f"{p['limit']:g} {unit}: {_cm(p['safe_height'])}"
-                                for p in points) + ".")
-    rating = size.get("momentary_rating")
-    if rating:
-        lines.append(f"- **gearbox rating**: the model uses the repeated-peak rating "
-                     f"{size.get('link_torque_limit', 123):g} N m; {rating}")
-    return lines
-
-
 def answer_sentences(h: Mapping[str, Any]) -> list[str]:
     """The answer to `QUESTION` in a few sentences, each from a stated rule: the word is "Yes"
     when most of the compliant leg's seeds land inside all three limits on the answer's drive,
@@ -420,12 +261,18 @@ def answer_sentences(h: Mapping[str, Any]) -> list[str]:
     if seeds:
         word = "Yes" if 2 * seeds[0] > seeds[1] else ("No" if seeds[0] == 0 else "Partly")
         rigid = h.get("rigid_answer_safe_seeds") or [0, 0]
-        lead = f"**{word}, for the compliant leg.** " if not out else \
-            f"Over learning seeds ({word.lower()} for the compliant leg): "
-        out.append(
-            f"{lead}On the {ANSWER_DRIVE.name} drive its learned "
-            f"reflexes land inside all three limits (link torque, motor torque, current) in "
-            f"{seeds[0]} of {seeds[1]} seeds; the rigid leg's in {rigid[0]} of {rigid[1]}.")
+        if out:  # after the ablation's answer: the seeds' count, without the old verdict word
+            out.append(
+                f"Over {seeds[1]} learning seeds on the {ANSWER_DRIVE.name} drive, the "
+                f"compliant leg's learned reflexes land inside all three limits (link torque, "
+                f"motor torque, current) in {seeds[0]}; the rigid leg's in {rigid[0]} of "
+                f"{rigid[1]}.")
+        else:
+            out.append(
+                f"**{word}, for the compliant leg.** On the {ANSWER_DRIVE.name} drive its "
+                f"learned reflexes land inside all three limits (link torque, motor torque, "
+                f"current) in {seeds[0]} of {seeds[1]} seeds; the rigid leg's in {rigid[0]} of "
+                f"{rigid[1]}.")
     if "compliant_no_reflex" in h:
         c, r = h["compliant_no_reflex"], h["rigid_no_reflex"]
         lower = (r - c) / r if r > 0 else math.nan
