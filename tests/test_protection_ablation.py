@@ -79,3 +79,17 @@ def test_quick_ablation_orders_the_means_of_protection(tmp_path: Path):
     text = (tmp_path / "summary.md").read_text(encoding="utf-8")
     assert f"{shorted:.0f} N m" in text and "fights the deflection" in text
     assert (tmp_path / "ablation.png").stat().st_size > 10_000
+
+
+def test_shorted_winding_is_the_back_emf_brake_at_the_peak():
+    """Shorted, the winding's current follows i = -K_w omega_m / R within its 0.74 ms time
+    constant (the landing's peak comes ~40 ms after touchdown): at the peak the motor's torque
+    at the link is the brake N^2 K_t K_w / R times the rotor speed (knee units)."""
+    config = load_scenario("compliant", overrides=["motor.winding=shorted"])
+    s = simulate_drop(config).series
+    m, N = config.motor, config.transmission.gear_ratio
+    brake = N * N * m.torque_constant * m.back_emf_constant / m.resistance  # N m s/rad
+    k = int(np.argmax(np.abs(s.link_torque)))
+    assert brake == pytest.approx(153.4, abs=0.1)
+    assert s.motor_torque_reflected[k] == pytest.approx(-brake * s.motor_velocity[k], rel=0.03)
+    assert np.all(s.voltage == 0.0)
