@@ -292,3 +292,24 @@ def test_the_readme_results_block_is_the_committed_summary() -> None:
     assert re.search(r"\*\*((Yes|No|Partly), for the compliant leg|What protects the "
                      r"compliant leg is .*|Series compliance alone .*|No means tested .*)\.\*\*",
                      block)
+
+
+def test_publish_writes_the_ablation_figure_or_nothing(tmp_path: Path) -> None:
+    run, repo = tmp_path / "run", tmp_path / "repo"
+    run.mkdir()
+    _fake_run(run)
+    _fake_ablation(run)
+    (run / "envelope" / "envelope_heatmaps.png").write_bytes(b"envelope")
+    (repo / "docs" / "results").mkdir(parents=True)
+    readme = f"# x\n\n{summary.README_BEGIN}\nold\n{summary.README_END}\n"
+    (repo / "README.md").write_text(readme, encoding="utf-8")
+    with pytest.raises(FileNotFoundError, match="ablation.png"):
+        summary.publish(run, repo)
+    assert (repo / "README.md").read_text(encoding="utf-8") == readme
+    assert not (repo / summary.README_HEADLINE).exists()
+    (run / "ablation" / "ablation.png").write_bytes(b"ablation")
+    written = summary.publish(run, repo)
+    assert (repo / summary.README_ABLATION_FIGURE).read_bytes() == b"ablation"
+    text = (repo / "README.md").read_text(encoding="utf-8")
+    assert f"![what protects the leg]({summary.README_ABLATION_FIGURE})" in text
+    assert text.count("What protects the compliant leg") == 1 and len(written) == 4

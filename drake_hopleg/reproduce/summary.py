@@ -322,8 +322,11 @@ def summary_markdown(h: Mapping[str, Any], *, quick: bool = False) -> str:
 
 def readme_block(h: Mapping[str, Any], *, figure: str = "docs/results/envelope.png") -> str:
     """The README's results block, from the committed headline JSON."""
+    figures = [f"![safe-landing envelope]({figure})"]
+    if h.get("headline_format", 1) >= HEADLINE_FORMAT and h.get("ablation"):
+        figures.insert(0, f"![what protects the leg]({README_ABLATION_FIGURE})")
     lines = [README_BEGIN, "", " ".join(answer_sentences(h)), "", *headline_lines(h), "",
-             f"![safe-landing envelope]({figure})", "", README_END]
+             *[line for f in figures for line in (f, "")], README_END]
     return "\n".join(lines)
 
 
@@ -470,6 +473,8 @@ def drive_caption(stage: str) -> str:
 
 
 README_FIGURE = "docs/results/envelope.png"  # the README's figure, copied by `publish`
+README_ABLATION_FIGURE = "docs/results/ablation.png"  # the ablation's, when it ran
+ABLATION_FIGURE_SOURCE = "ablation/ablation.png"  # in the reproduce folder
 README_HEADLINE = "docs/results/summary.json"  # the headline numbers the README block shows
 PUBLISHED_FIGURE_SOURCE = "envelope/envelope_heatmaps.png"  # in the reproduce folder
 
@@ -492,18 +497,24 @@ def replace_readme_block(text: str, block: str) -> str:
 
 
 def publish(out: Path, repo: Path) -> list[Path]:
-    """Copies a full run's headline and envelope figure into the repository (README_HEADLINE,
-    README_FIGURE) and rewrites the README's results block from them; returns the files."""
+    """Copies a full run's headline and figures (the envelope's; the ablation's when it ran)
+    into the repository (README_HEADLINE, README_FIGURE, README_ABLATION_FIGURE) and rewrites
+    the README's results block from them; returns the files.  A missing figure stops it before
+    anything is written."""
     from drake_hopleg.results import atomic_write_bytes, atomic_write_json, atomic_write_text
 
-    headline = write_headline(out)
-    figure = Path(out) / PUBLISHED_FIGURE_SOURCE
-    if not figure.is_file():
-        raise FileNotFoundError(f"publish: {figure} is missing (run the envelope stage)")
+    headline = write_headline(out)  # into the run's folder; the repository is written below
+    copies = {README_FIGURE: Path(out) / PUBLISHED_FIGURE_SOURCE}
+    if headline.get("ablation"):
+        copies[README_ABLATION_FIGURE] = Path(out) / ABLATION_FIGURE_SOURCE
+    for source in copies.values():
+        if not source.is_file():
+            raise FileNotFoundError(f"publish: {source} is missing (run its stage)")
     atomic_write_json(repo / README_HEADLINE, headline)
-    atomic_write_bytes(repo / README_FIGURE, figure.read_bytes())
+    for target, source in copies.items():
+        atomic_write_bytes(repo / target, source.read_bytes())
     readme = repo / "README.md"
     atomic_write_text(readme, replace_readme_block(readme.read_text(encoding="utf-8"),
                                                    readme_block(headline,
                                                                 figure=README_FIGURE)))
-    return [repo / README_HEADLINE, repo / README_FIGURE, readme]
+    return [repo / README_HEADLINE, *(repo / target for target in copies), readme]
