@@ -130,6 +130,20 @@ def torque_verdicts(rows: list[dict[str, Any]], at_20cm: dict[str, dict[str, Any
             row["safe_at_20cm"] = bool(drop["tau_star"] < row["limit"] and drop["drive_inside"])
 
 
+def current_enough(rows: Sequence[dict[str, Any]], tol: float) -> dict[str, float | None]:
+    """Per leg, the least current limit [A] from which the highest safe drop no longer grows
+    (within `tol` [m] of the curve's highest): more current buys nothing there."""
+    out: dict[str, float | None] = {}
+    for case in CASES:
+        mine = sorted((r for r in rows if r["case"] == case and r["safe_height"] is not None),
+                      key=lambda r: r["limit"])
+        if not mine:
+            continue
+        top = max(r["safe_height"] for r in mine)
+        out[case] = next(r["limit"] for r in mine if r["safe_height"] >= top - tol)
+    return out
+
+
 def _cm(height: Any) -> str:
     return "none" if height is None else f"{100 * height:.1f} cm"
 
@@ -143,6 +157,12 @@ def summary_lines(data: dict[str, Any]) -> list[str]:
                          "limit (motor sized to it): " + ", ".join(
                              f"{r['limit']:g} A: {_cm(r['safe_height'])}"
                              f"{'+' if r['safe_at_hi'] else ''}" for r in current) + ".")
+            enough = (data.get("current_enough") or {}).get(case)
+            if enough is not None:
+                top = max(r["safe_height"] or 0.0 for r in current)
+                lines.append(f"  From {enough:g} A on, more current buys nothing (the height "
+                             f"stays within the bracket of {_cm(top)}): the gearbox's link "
+                             "torque binds there, not the drive.")
         torque = [r for r in data["torque_curve"] if r["case"] == case]
         if torque:
             drop = data["at_20cm"][case]
@@ -223,6 +243,8 @@ def run(argv: Sequence[str] | None = None) -> dict[str, Path]:
             link_torque_limit=load_scenario("compliant").safety.link_torque_limit,
             current_curve=[r for r in rows if r["curve"] == "current"],
             torque_curve=[r for r in rows if r["curve"] == "torque"], at_20cm=at_20cm,
+            current_enough=current_enough([r for r in rows if r["curve"] == "current"],
+                                          settings.tol),
             momentary_rating=MOMENTARY_RATING, precision=precision,
             settings=settings.as_dict(), wall_time_s=time.perf_counter() - start))
         atomic_write_json(out / "drive_size.json", data)

@@ -65,7 +65,8 @@ def _drive_size_file(out: Path) -> dict[str, Any]:
         return {}
     return dict(drive_size={k: data.get(k) for k in ("current_curve", "torque_curve",
                                                      "current_limit", "link_torque_limit",
-                                                     "momentary_rating", "quick")})
+                                                     "momentary_rating", "current_enough",
+                                                     "quick")})
 
 
 def _reflex_map_file(out: Path) -> dict[str, Any]:
@@ -186,10 +187,17 @@ def ablation_lines(h: Mapping[str, Any]) -> list[str]:
         for case in CASES:
             points = [p for p in curve if p["case"] == case]
             if points:
+                enough = (size.get("current_enough") or {}).get(case)
+                note = "" if key != "current_curve" or enough is None else \
+                    f" (no higher above {enough:g} A: the link torque binds)"
+                safe = [p["limit"] for p in points if p.get("safe_at_20cm")]
+                if key == "torque_curve" and safe:
+                    note = f" (safe at 20 cm from {min(safe):g} N m)"
                 lines.append(
                     f"- **highest safe drop vs {what}, {case}** (learned reflex): "
-                    + ", ".join(f"{p['limit']:g} {unit}: {_cm(p['safe_height'])}"
-                                for p in points) + ".")
+                    + ", ".join(f"{p['limit']:g} {unit}: "
+                                f"{_cm(p['safe_height'], p.get('safe_at_hi'))}"
+                                for p in points) + note + ".")
     rating = size.get("momentary_rating")
     if rating:
         lines.append(f"- **gearbox rating**: the model uses the repeated-peak rating "
