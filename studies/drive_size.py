@@ -55,8 +55,8 @@ QUICK_SETTINGS = SweepSettings(hi=0.4, tol=0.04, learning_trials=4, detected_the
 # search (the Harmonic Drive CSD-2A/2UH catalogues' rating tables were not reachable).
 MOMENTARY_RATING = (
     "the catalogue's momentary-torque rating of the CSD-25-160 could not be confirmed from a "
-    "source available here; the torque curve below shows the verdict for any rating from 100 to "
-    "250 N m.")
+    "source available here; the drive_size stage's torque curve gives the verdict for any "
+    "rating from 100 to 250 N m.")
 
 
 def leg_config(case: str, *, quick: bool) -> Scenario:
