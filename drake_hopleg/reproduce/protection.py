@@ -45,6 +45,8 @@ ABLATION_MEANS = (("shorted", "series compliance alone (motor shorted)"),
                   ("impedance", "impedance alone (the paper's gains, no reflex)"),
                   ("learned", "a learned timed retraction reflex"),
                   ("detected", "a contact-triggered retraction reflex"))
+
+
 def _ablation_file(out: Path) -> dict[str, Any]:
     data = read_json(out / "ablation" / "ablation.json")
     if not data or not data.get("rows"):
