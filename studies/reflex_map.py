@@ -39,12 +39,12 @@ from drake_hopleg.trial.safety import ANSWER_DRIVE
 
 DROP_HEIGHT = 0.2  # m
 PLATEAU_TOLERANCE = 0.01  # a cell is on the plateau within 1 % of the map's optimum tau*
-ONSETS = np.linspace(-0.06, 0.04, 21)  # s relative to the predicted impact
+ONSETS = np.linspace(-0.04, 0.02, 25)  # s relative to the predicted impact (2.5 ms)
 THETAS = np.linspace(0.0, 0.6, 13)  # rad
 QUICK_ONSETS, QUICK_THETAS = np.linspace(-0.04, 0.02, 5), np.linspace(0.0, 0.6, 4)
 TRIALS, QUICK_TRIALS = 100, 6
 AT_CLAMP = 0.9  # |i| >= this fraction of the limit counts as "at the clamp"
-SATURATED = 0.9  # a saturated retraction: the drive at its clamp for this much of onset-to-peak
+SATURATED = 0.5  # a saturated retraction: the drive at a limit for most of onset-to-peak
 
 
 def leg_config(case: str, quick: bool) -> Scenario:
@@ -180,10 +180,12 @@ def summary_lines(data: dict[str, Any]) -> list[str]:
             f"{100 * c['current_clamp_fraction']:.0f} % (the retraction accelerating the "
             f"rotor), at the {c['voltage_limit']:g} V supply for "
             f"{100 * c['supply_fraction']:.0f} % (the rotor at up to "
-            f"{c['peak_rotor_speed']:.0f} rad/s, beyond the no-load speed "
-            f"{c['no_load_speed']:.0f} rad/s: the back-EMF exceeds the supply and the current "
-            f"reverses): "
-            + ("a saturated retraction, so above the plateau's lowest theta_r a larger "
+            f"{c['peak_rotor_speed']:.0f} rad/s, "
+            + (f"beyond the no-load speed {c['no_load_speed']:.0f} rad/s: the back-EMF "
+               "exceeds the supply and the current reverses): "
+               if c["peak_rotor_speed"] > c["no_load_speed"] else
+               f"below the no-load speed {c['no_load_speed']:.0f} rad/s): ")
+            + ("mostly a saturated retraction, so above the plateau's lowest theta_r a larger "
                "retraction asks for more than the drive gives and only the timing matters; "
                "seeds that land anywhere on the plateau report the same tau* (a degenerate "
                "bootstrap interval is this plateau, not a precise optimum)."

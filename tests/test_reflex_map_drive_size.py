@@ -45,7 +45,7 @@ def test_reflex_map_quick(tmp_path: Path):
         # The optimum is a saturated retraction: the drive at its clamp most of the time from
         # the onset to the peak, the rotor driven beyond its no-load speed by the landing.
         clamp = leg["clamp"]
-        assert clamp["saturated_fraction"] > 0.8
+        assert clamp["saturated_fraction"] > module.SATURATED
         assert clamp["peak_rotor_speed"] > clamp["no_load_speed"]
         assert clamp["no_load_speed"] == pytest.approx(40.0 / 0.0855)
     assert data["plateaus"][0]["case"] == "compliant"
