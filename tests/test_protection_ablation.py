@@ -1,8 +1,10 @@
 """The protection ablation (`studies/protection_ablation.py`): its rows obey the physics.
 
 The passive legs are checked against eq. 2 on their own series (the open winding: the spring
-alone drives a free rotor, tau = -N^2 (J_m dOmega/dt + B_m Omega); shorted: plus N K_t i), and
-the quick study's rows against orderings and limits that hold whatever the learner finds.
+alone drives a free rotor, tau = -N^2 (J_m dOmega/dt + B_m Omega); shorted: plus N K_t i),
+against the back-EMF brake law, and against their rotor side (spring, rotor, winding) integrated
+independently with scipy from the simulated knee motion; the quick study's rows against
+orderings and limits that hold whatever the learner finds.
 """
 
 from __future__ import annotations
@@ -93,3 +95,35 @@ def test_shorted_winding_is_the_back_emf_brake_at_the_peak():
     assert brake == pytest.approx(153.4, abs=0.1)
     assert s.motor_torque_reflected[k] == pytest.approx(-brake * s.motor_velocity[k], rel=0.03)
     assert np.all(s.voltage == 0.0)
+
+
+@pytest.mark.parametrize("winding", ["open", "shorted"])
+def test_passive_rotor_side_integrated_independently(winding):
+    """The passive leg's rotor side (the series spring-damper ending in the rotor, knee units:
+    J N^2, B_m N^2; shorted: plus the winding L di/dt = -R i - K_w N Omega and N K_t i on the
+    rotor) integrated here with scipy from the simulated knee motion: the link torque at the
+    landing's peak agrees with the drop's to 1 %."""
+    from scipy.integrate import solve_ivp
+
+    config = load_scenario("compliant", overrides=[f"motor.winding={winding}"])
+    s = simulate_drop(config).series
+    t, m = config.transmission, config.motor
+    N = t.gear_ratio
+    J, B, K, D = t.rotor_inertia * N * N, t.rotor_damping * N * N, t.stiffness, t.damping
+    coupled = 1.0 if winding == "shorted" else 0.0
+
+    def rates(time, y):
+        theta, omega, current = y
+        q, qdot = np.interp(time, s.time, s.knee_angle), np.interp(time, s.time,
+                                                                   s.knee_velocity)
+        tau = K * (theta - q) + D * (omega - qdot)
+        return [omega, (N * m.torque_constant * coupled * current - B * omega - tau) / J,
+                (-m.resistance * current - coupled * m.back_emf_constant * N * omega)
+                / m.inductance]
+
+    solution = solve_ivp(rates, (0.0, s.time[-1]), [s.knee_angle[0], 0.0, 0.0],
+                         t_eval=s.time, method="LSODA", max_step=2e-4, rtol=1e-8, atol=1e-10)
+    tau = K * (solution.y[0] - s.knee_angle) + D * (solution.y[1] - s.knee_velocity)
+    k = int(np.argmax(np.abs(s.link_torque)))
+    assert tau[k] == pytest.approx(s.link_torque[k], rel=0.01)
+    assert np.max(np.abs(tau)) == pytest.approx(np.max(np.abs(s.link_torque)), rel=0.01)
