@@ -212,11 +212,19 @@ def headline_lines(h: Mapping[str, Any]) -> list[str]:
             f"compliant {tau('compliant', 'detected')}, rigid {tau('rigid', 'detected')}.")
     env = h.get("envelope")
     if env:
+        # The envelope's "passive" layer is stiff position control, not the ablation's passive
+        # legs (no drive): format 2 says so.
+        if current:
+            lead = (f"- **highest safe drop** (the envelope over Kh x gains; all three limits, "
+                    f"{ANSWER_DRIVE.name} drive, stable gains): ")
+            passive = "stiff position control"
+        else:
+            lead = (f"- **highest safe drop** (all three limits, {ANSWER_DRIVE.name} drive, "
+                    f"stable gains): ")
+            passive = "passive (stiff position control)"
         lines.append(
-            f"- **highest safe drop** (all three limits, {ANSWER_DRIVE.name} drive, stable "
-            f"gains): "
-            + (f"passive (stiff position control) {_height(env.get('passive'))}; "
-               if "passive" in env else "")
+            lead
+            + (f"{passive} {_height(env.get('passive'))}; " if "passive" in env else "")
             + f"active impedance without reflex {_height(env.get('none'))}; with the learned "
             f"reflex {_height(env.get('learned'))}; with the contact-triggered reflex "
             f"{_height(env.get('detected'))}.")
