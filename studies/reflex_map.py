@@ -42,29 +42,42 @@ PLATEAU_TOLERANCE = 0.01  # a cell is on the plateau within 1 % of the map's opt
 ONSETS = np.linspace(-0.04, 0.02, 25)  # s relative to the predicted impact (2.5 ms)
 THETAS = np.linspace(0.0, 0.6, 13)  # rad
 QUICK_ONSETS, QUICK_THETAS = np.linspace(-0.04, 0.02, 5), np.linspace(0.0, 0.6, 4)
+# The contact-triggered reflex: onset after the detected contact [s].
+CONTACT_ONSETS, QUICK_CONTACT_ONSETS = np.linspace(0.0, 0.05, 11), np.linspace(0.0, 0.04, 3)
+TRIGGERS = ("time", "contact")
+ORIGIN = {"time": "the predicted impact", "contact": "the detected contact"}
 TRIALS, QUICK_TRIALS = 100, 6
 AT_CLAMP = 0.9  # |i| >= this fraction of the limit counts as "at the clamp"
 SATURATED = 0.5  # a saturated retraction: the drive at a limit for most of onset-to-peak
 
 
-def leg_config(case: str, quick: bool) -> Scenario:
+def leg_config(case: str, quick: bool, trigger: str = "time") -> Scenario:
+    """The leg at the 20 cm drop on the answer's drive, its reflex started by `trigger`."""
     config = ANSWER_DRIVE.applied_to(load_scenario(case,
                                                    overrides=study.quick_overrides(quick)))
     config.drop.drop_height = DROP_HEIGHT
+    config.reflex.trigger = trigger
     return config
 
 
-def map_row(task: tuple[str, float, float, tuple[float, ...], bool]) -> list[float]:
-    """tau* [N m] (fast) along the onsets at one theta_r (a worker); NaN where a drop fails."""
+def reflex_origin(config: Scenario) -> float:
+    """The time the map's onsets count from [s]: the predicted impact (timed reflex), 0 for a
+    contact-triggered one (its times already count from the detection)."""
     from drake_hopleg.trial.flight import predicted_touchdown_time
+
+    return predicted_touchdown_time(config) if config.reflex.trigger == "time" else 0.0
+
+
+def map_row(task: tuple[str, str, float, float, tuple[float, ...], bool]) -> list[float]:
+    """tau* [N m] (fast) along the onsets at one theta_r (a worker); NaN where a drop fails."""
     from drake_hopleg.trial.simulate import simulate_drop, with_fidelity
 
-    case, theta_r, duration, onsets, quick = task
-    config = with_fidelity(leg_config(case, quick), "fast")
-    impact = predicted_touchdown_time(config)
+    case, trigger, theta_r, duration, onsets, quick = task
+    config = with_fidelity(leg_config(case, quick, trigger), "fast")
+    origin = reflex_origin(config)
     out = []
     for onset in onsets:
-        t1 = max(0.0, impact + onset)
+        t1 = max(0.0, origin + onset)
         result = simulate_drop(Reflex(t1, t1 + duration, theta_r).applied_to(config))
         m = result.metrics
         out.append(float("nan") if m.failed else float(m.peak_link_torque))
@@ -96,7 +109,10 @@ def clamp_series(config: Scenario, reflex: Reflex) -> dict[str, Any]:
     s, m = result.series, result.metrics
     c = config.controller
     k = int(np.argmax(np.abs(s.link_torque)))
-    window = (s.time >= reflex.t1) & (s.time <= s.time[k])
+    detected = s.detection_time[s.detection_time >= 0.0]
+    start = reflex.t1 + (float(detected[0]) if config.reflex.trigger != "time"
+                         and detected.size else 0.0)
+    window = (s.time >= start) & (s.time <= s.time[k])
 
     def fraction(mask: np.ndarray) -> float:
         return float(np.mean(mask[window])) if window.any() else 0.0
@@ -115,30 +131,36 @@ def clamp_series(config: Scenario, reflex: Reflex) -> dict[str, Any]:
                 voltage_limit=c.voltage_limit)
 
 
-def study_leg(case: str, args: Any, pool: Any) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+def study_leg(case: str, trigger: str, args: Any,
+              pool: Any) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """One leg and trigger: the learned reflex, the map, its plateau, the optimum's drive."""
     from drake_hopleg.landing.learn import learn_best_reflex
     from drake_hopleg.trial.flight import predicted_touchdown_time
     from drake_hopleg.trial.simulate import simulate_drop
 
-    config = leg_config(case, args.quick)
-    impact = predicted_touchdown_time(config)
+    config = leg_config(case, args.quick, trigger)
+    impact = reflex_origin(config)
     learned = learn_best_reflex(config, trials=args.trials, seed=0,
                                 recheck_top=2 if args.quick else 5)
-    onsets = QUICK_ONSETS if args.quick else ONSETS
+    if trigger == "time":
+        onsets = QUICK_ONSETS if args.quick else ONSETS
+    else:
+        onsets = QUICK_CONTACT_ONSETS if args.quick else CONTACT_ONSETS
     thetas = QUICK_THETAS if args.quick else THETAS
     duration = learned.t2 - learned.t1
-    tasks = [(case, float(theta), duration, tuple(float(x) for x in onsets), args.quick)
-             for theta in thetas]
+    tasks = [(case, trigger, float(theta), duration, tuple(float(x) for x in onsets),
+              args.quick) for theta in thetas]
     tau = np.array(list(pool.map(map_row, tasks) if pool is not None else map(map_row, tasks)))
     flat = plateau(tau, onsets, thetas)
-    t1 = max(0.0, impact + flat["optimum_onset"])
+    t1 = max(0.0, impact + flat["optimum_onset"])  # impact: the onsets' origin
     optimum = Reflex(t1, t1 + duration, flat["optimum_theta"])
     accurate = float(simulate_drop(optimum.applied_to(config)).metrics.peak_link_torque)
     # The optimum: the better of the learned reflex and the map's, both at accurate.
     best, which = ((learned.reflex, "learned") if learned.tau_max <= accurate
                    else (optimum, "map"))
     clamp = clamp_series(config, best)
-    entry = dict(case=case, trigger="time", impact_time=impact, duration=duration,
+    entry = dict(case=case, trigger=trigger, origin=impact,
+                 impact_time=predicted_touchdown_time(config), duration=duration,
                  learned=dict(onset=learned.t1 - impact, theta_r=learned.theta_r,
                               duration=duration, tau_star=learned.tau_max,
                               source=learned.source),
@@ -154,9 +176,10 @@ def study_leg(case: str, args: Any, pool: Any) -> tuple[dict[str, Any], dict[str
                                 "supply_fraction", "peak_rotor_speed", "no_load_speed",
                                 "current_limit", "voltage_limit")},
                             peak_after_impact=clamp["peak_time"] - clamp["impact_time"]))
-    arrays = {f"{case}_tau": tau, f"{case}_onsets": onsets, f"{case}_thetas": thetas,
-              **{f"{case}_{k}": np.asarray(clamp[k]) for k in ("time", "current", "voltage",
-                                                                  "pulse", "link_torque")}}
+    key = f"{case}_{trigger}"
+    arrays = {f"{key}_tau": tau, f"{key}_onsets": onsets, f"{key}_thetas": thetas,
+              **{f"{key}_{k}": np.asarray(clamp[k]) for k in ("time", "current", "voltage",
+                                                                 "pulse", "link_torque")}}
     return entry, arrays
 
 
@@ -166,8 +189,9 @@ def summary_lines(data: dict[str, Any]) -> list[str]:
         p, lr, mo, c = leg["plateau"], leg["learned"], leg["map_optimum"], leg["clamp"]
         saturated = c["saturated_fraction"] > SATURATED
         lines.append(
-            f"- {leg['case']}: the learned reflex (onset {1e3 * lr['onset']:+.0f} ms from the "
-            f"predicted impact, theta_r {lr['theta_r']:.2f} rad, {1e3 * lr['duration']:.0f} ms)"
+            f"- {leg['case']}, {leg['trigger']}-triggered: the learned reflex (onset "
+            f"{1e3 * lr['onset']:+.0f} ms from {ORIGIN[leg['trigger']]}, theta_r "
+            f"{lr['theta_r']:.2f} rad, {1e3 * lr['duration']:.0f} ms)"
             f" gives tau* {lr['tau_star']:.1f} N m (accurate); the map's optimum "
             f"({1e3 * mo['onset']:+.0f} ms, {mo['theta_r']:.2f} rad) {mo['tau_star_fast']:.1f} "
             f"N m fast, {mo['tau_star_accurate']:.1f} N m accurate.  The plateau (within "
@@ -195,47 +219,49 @@ def summary_lines(data: dict[str, Any]) -> list[str]:
 
 def plot(data: dict[str, Any], arrays: dict[str, np.ndarray], out: Path) -> list[Path]:
     plt = study.pyplot()
-    legs = data["legs"]
-    fig, axes = plt.subplots(1, len(legs) + 1, figsize=(5 * (len(legs) + 1), 4.2))
-    for ax, leg in zip(axes, legs, strict=False):
-        case = leg["case"]
-        tau, on, th = arrays[f"{case}_tau"], arrays[f"{case}_onsets"], arrays[f"{case}_thetas"]
-        mesh = ax.pcolormesh(1e3 * on, th, tau, shading="nearest", cmap="viridis")
-        fig.colorbar(mesh, ax=ax, label="tau* [N m] (fast)")
-        best = leg["plateau"]["tau_min"]
-        if np.nanmax(tau) > best * (1 + PLATEAU_TOLERANCE):
-            ax.contour(1e3 * on, th, tau, levels=[best * (1 + PLATEAU_TOLERANCE)],
-                       colors="w", linewidths=1)
-        lr, mo = leg["learned"], leg["map_optimum"]
-        ax.plot(1e3 * lr["onset"], lr["theta_r"], "r*", ms=12, label="learned optimum")
-        ax.plot(1e3 * mo["onset"], mo["theta_r"], "wx", ms=9, label="map optimum")
-        ax.set_xlabel("reflex onset - predicted impact [ms]")
-        ax.set_ylabel("theta_r [rad]")
-        ax.set_title(f"{case}: tau* over the reflex box (white: within 1 % of the optimum)",
-                     fontsize=8)
-        ax.legend(fontsize=7, loc="lower left")
-    ax = axes[-1]
-    for leg, color in zip(legs, ("tab:blue", "tab:red"), strict=False):
-        case = leg["case"]
-        t = arrays[f"{case}_time"] - leg["impact_time"]
-        ax.plot(1e3 * t, arrays[f"{case}_current"], color=color,
-                label=f"{case}, the optimum ({leg['clamp']['optimum']}'s)")
-    twin = ax.twinx()
-    for leg, color in zip(legs, ("tab:blue", "tab:red"), strict=False):
-        t = arrays[f"{leg['case']}_time"] - leg["impact_time"]
-        twin.plot(1e3 * t, arrays[f"{leg['case']}_voltage"], color=color, ls=":", lw=1)
-    twin.set_ylabel("voltage [V] (dotted)")
-    limit = legs[0]["clamp"]["current_limit"]
-    for sign in (1, -1):
-        ax.axhline(sign * limit, color="k", ls="--", lw=1)
-    ax.set_xlim(-60, 150)
-    ax.set_xlabel("time from the impact [ms]")
-    ax.set_ylabel("current i [A] (dashed: the clamp)")
-    ax.set_title("the optimum's current against its clamp (accurate)", fontsize=8)
-    ax.legend(fontsize=7)
+    triggers = [t for t in TRIGGERS if any(leg["trigger"] == t for leg in data["legs"])]
+    fig, grid = plt.subplots(len(triggers), len(CASES) + 1,
+                             figsize=(5 * (len(CASES) + 1), 4.2 * len(triggers)), squeeze=False)
+    for axes, trigger in zip(grid, triggers, strict=True):
+        legs = [leg for leg in data["legs"] if leg["trigger"] == trigger]
+        for ax, leg in zip(axes, legs, strict=False):
+            key = f"{leg['case']}_{trigger}"
+            tau, on, th = arrays[f"{key}_tau"], arrays[f"{key}_onsets"], arrays[f"{key}_thetas"]
+            mesh = ax.pcolormesh(1e3 * on, th, tau, shading="nearest", cmap="viridis")
+            fig.colorbar(mesh, ax=ax, label="tau* [N m] (fast)")
+            best = leg["plateau"]["tau_min"]
+            if np.nanmax(tau) > best * (1 + PLATEAU_TOLERANCE) and min(tau.shape) > 1:
+                ax.contour(1e3 * on, th, tau, levels=[best * (1 + PLATEAU_TOLERANCE)],
+                           colors="w", linewidths=1)
+            lr, mo = leg["learned"], leg["map_optimum"]
+            ax.plot(1e3 * lr["onset"], lr["theta_r"], "r*", ms=12, label="learned optimum")
+            ax.plot(1e3 * mo["onset"], mo["theta_r"], "wx", ms=9, label="map optimum")
+            ax.set_xlabel(f"reflex onset - {ORIGIN[trigger].removeprefix('the ')} [ms]")
+            ax.set_ylabel("theta_r [rad]")
+            ax.set_title(f"{leg['case']}, {trigger}-triggered: tau* (white: within 1 % of "
+                         "the optimum)", fontsize=8)
+            ax.legend(fontsize=7, loc="lower left")
+        ax = axes[-1]
+        twin = ax.twinx()
+        for leg, color in zip(legs, ("tab:blue", "tab:red"), strict=False):
+            key = f"{leg['case']}_{trigger}"
+            t = arrays[f"{key}_time"] - leg["impact_time"]
+            ax.plot(1e3 * t, arrays[f"{key}_current"], color=color,
+                    label=f"{leg['case']}, the optimum ({leg['clamp']['optimum']}'s)")
+            twin.plot(1e3 * t, arrays[f"{key}_voltage"], color=color, ls=":", lw=1)
+        twin.set_ylabel("voltage [V] (dotted)")
+        limit = legs[0]["clamp"]["current_limit"]
+        for sign in (1, -1):
+            ax.axhline(sign * limit, color="k", ls="--", lw=1)
+        ax.set_xlim(-60, 150)
+        ax.set_xlabel("time from the predicted impact [ms]")
+        ax.set_ylabel("current i [A] (dashed: the clamp)")
+        ax.set_title(f"{trigger}-triggered: the optimum's current against its clamp "
+                     "(accurate)", fontsize=8)
+        ax.legend(fontsize=7)
     fig.suptitle("The reflex's mechanism (beyond the paper): 20 cm drop, current-limited drive",
                  fontsize=10)
-    return study.finish_figure(fig, out, "reflex_map", dpi=130)
+    return study.finish_figure(fig, out, "reflex_map", dpi=110)
 
 
 def run(argv: Sequence[str] | None = None) -> dict[str, Path]:
@@ -261,9 +287,10 @@ def run(argv: Sequence[str] | None = None) -> dict[str, Path]:
         legs, arrays = [], {}
         with study.learning_pool(args.workers) as pool:
             for case in CASES:
-                entry, more = study_leg(case, args, pool)
-                legs.append(entry)
-                arrays.update(more)
+                for trigger in TRIGGERS:
+                    entry, more = study_leg(case, trigger, args, pool)
+                    legs.append(entry)
+                    arrays.update(more)
         plateaus = [dict(case=leg["case"], trigger=leg["trigger"], **leg["plateau"])
                     for leg in legs]
         data = json_clean(dict(quick=args.quick, drive=ANSWER_DRIVE.name,

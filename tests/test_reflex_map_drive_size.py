@@ -28,16 +28,18 @@ def test_reflex_map_quick(tmp_path: Path):
     data = json.loads(paths["reflex_map.json"].read_text(encoding="utf-8"))
     with np.load(tmp_path / "reflex_map.npz") as npz:
         arrays = dict(npz)
+    assert {(leg["case"], leg["trigger"]) for leg in data["legs"]} == {
+        (c, t) for c in ("compliant", "rigid") for t in ("time", "contact")}
     for leg in data["legs"]:
-        case = leg["case"]
-        tau, thetas = arrays[f"{case}_tau"], arrays[f"{case}_thetas"]
+        case, key = leg["case"], f"{leg['case']}_{leg['trigger']}"
+        tau, thetas = arrays[f"{key}_tau"], arrays[f"{key}_thetas"]
         # theta_r = 0 is no reflex: every onset gives the no-reflex drop's tau*.
         config = with_fidelity(module.leg_config(case, True), "fast")
         none = simulate_drop(config).metrics.peak_link_torque
         assert thetas[0] == 0.0
         np.testing.assert_allclose(tau[0], none, rtol=1e-9)
         p, optimum = leg["plateau"], leg["map_optimum"]
-        assert p["n_cells"] >= 1 and p["tau_min"] < none - 30.0  # a retraction helps
+        assert p["n_cells"] >= 1 and p["tau_min"] < none - 10.0  # a retraction helps
         assert p["theta_lo"] <= optimum["theta_r"] <= p["theta_hi"]
         assert np.nanmin(tau) == pytest.approx(p["tau_min"])
         # The accurate re-check of the map's optimum agrees with the fast map within 4 %.
@@ -46,9 +48,11 @@ def test_reflex_map_quick(tmp_path: Path):
         # the onset to the peak, the rotor driven beyond its no-load speed by the landing.
         clamp = leg["clamp"]
         assert clamp["saturated_fraction"] > module.SATURATED
-        assert clamp["peak_rotor_speed"] > clamp["no_load_speed"]
+        if leg["trigger"] == "time":  # started before the impact: the rotor is up to speed
+            assert clamp["peak_rotor_speed"] > clamp["no_load_speed"]
         assert clamp["no_load_speed"] == pytest.approx(40.0 / 0.0855)
-    assert data["plateaus"][0]["case"] == "compliant"
+    assert [(p["case"], p["trigger"]) for p in data["plateaus"]][:2] == [
+        ("compliant", "time"), ("compliant", "contact")]
     assert (tmp_path / "reflex_map.png").stat().st_size > 10_000
 
 

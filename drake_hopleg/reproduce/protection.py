@@ -159,8 +159,9 @@ def plateau_text(h: Mapping[str, Any], case: str, trigger: str = "time") -> str:
         if p.get("case") == case and p.get("trigger", "time") == trigger:
             return (f"; the plateau (tau* within {100 * p['tolerance']:g} % of the optimum) "
                     f"spans theta_r {p['theta_lo']:.2f}-{p['theta_hi']:.2f} rad and onsets "
-                    f"{1e3 * p['onset_lo']:+.0f} to {1e3 * p['onset_hi']:+.0f} ms from the "
-                    f"predicted impact")
+                    f"{1e3 * p['onset_lo']:+.0f} to {1e3 * p['onset_hi']:+.0f} ms "
+                    + ("from the predicted impact" if trigger == "time"
+                       else "after the detected contact"))
     return ""
 
 
