@@ -17,7 +17,6 @@ A missing stage leaves its numbers out (None) and says so.
 from __future__ import annotations
 
 import csv
-import json
 import math
 import statistics
 from collections.abc import Mapping
@@ -26,6 +25,12 @@ from typing import Any
 
 from drake_hopleg.claims.stats import PRACTICAL_REDUCTION, Spread
 from drake_hopleg.envelope.summary import produced_by
+from drake_hopleg.reproduce.protection import (
+    ablation_lines,
+    ablation_sentence,
+    plateau_text,
+    protection_headline,
+)
 from drake_hopleg.reproduce.sentences import (  # CANNOT_SAY: kept importable from here
     CANNOT_SAY,  # noqa: F401
     cannot_say,
@@ -34,6 +39,7 @@ from drake_hopleg.reproduce.sentences import (  # CANNOT_SAY: kept importable fr
     prediction_sentence,
 )
 from drake_hopleg.reproduce.sentences import number as _float
+from drake_hopleg.reproduce.sentences import read_json_or_none as _read_json
 from drake_hopleg.trial.safety import (
     ANSWER_DRIVE,
     DRIVE_RULE_TEXT,
@@ -49,13 +55,9 @@ README_END = "<!-- results:end -->"
 # baseline's by more than this [-] (0.005 in reward is about 5 N m of tau* near 150 N m).
 OPTIMIZER_MARGIN = 0.005
 CASES = ("compliant", "rigid")
-
-
-def _read_json(path: Path) -> Any:
-    try:
-        return json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError):
-        return None
+# The headline's format: 2 = with the ablation's answer; a format-1 headline (written before
+# the ablation existed, e.g. a committed docs/results/summary.json) renders as it did then.
+HEADLINE_FORMAT = 2
 
 
 def _read_csv(path: Path) -> list[dict[str, str]]:
@@ -173,17 +175,28 @@ def _fig7(out: Path) -> dict[str, Any]:
 def collect_headline(out: Path) -> dict[str, Any]:
     """The headline numbers of the run in `out` (module doc); JSON-able."""
     headline: dict[str, Any] = dict(question=QUESTION, answer_drive=ANSWER_DRIVE.name,
-                                    drive_rule=DRIVE_RULE_TEXT)
-    for part in (_claims, _envelope, _drive, _fig7):
+                                    drive_rule=DRIVE_RULE_TEXT, headline_format=HEADLINE_FORMAT)
+    for part in (_claims, _envelope, _drive, _fig7, protection_headline):
         headline.update(part(Path(out)))
     return headline
 
 
-def _tau(spread: Mapping[str, float] | None) -> str:
+# An interval of tau* over seeds narrower than this [N m] is no interval: the seeds reached the
+# same plateau of the clamped reflex (the reflex map's section).
+PLATEAU_WIDTH = 0.5
+
+
+def _tau(spread: Mapping[str, float] | None, *, plateau: str | None = None) -> str:
+    """tau* over seeds: ``median [lo, hi] (n = N)``.  With `plateau` (format 2; the extent of
+    the plateau, "" when unknown) an interval narrower than PLATEAU_WIDTH says what it means
+    instead of printing [103, 103]."""
     if not spread:
         return "n/a"
     if spread["n"] == 1:
         return f"{spread['median']:.0f} N m"
+    if plateau is not None and spread["hi"] - spread["lo"] < PLATEAU_WIDTH:
+        return (f"{spread['median']:.0f} N m: all {spread['n']} seeds reach the same plateau "
+                f"(interval {spread['hi'] - spread['lo']:.2f} N m wide){plateau}")
     return (f"{spread['median']:.0f} N m [{spread['lo']:.0f}, {spread['hi']:.0f}] "
             f"(n = {spread['n']})")
 
@@ -205,6 +218,15 @@ def _height(entry: Mapping[str, Any] | None) -> str:
 def headline_lines(h: Mapping[str, Any]) -> list[str]:
     """The 5-8 headline numbers as Markdown bullet lines."""
     lines = []
+    current = h.get("headline_format", 1) >= HEADLINE_FORMAT
+
+    def tau(case: str, kind: str) -> str:
+        trigger = "time" if kind == "best" else "contact"
+        plateau = plateau_text(h, case, trigger) if current else None
+        return _tau(h.get(f"{case}_{kind}"), plateau=plateau)
+
+    if current:
+        lines += ablation_lines(h)
     if "compliant_no_reflex" in h:
         lines.append(
             f"- **tau\\* without reflex** ({100 * (h.get('drop_height') or 0):.0f} cm drop): "
@@ -212,19 +234,25 @@ def headline_lines(h: Mapping[str, Any]) -> list[str]:
             f"N m (paper: compliant < rigid).")
         lines.append(
             f"- **tau\\* with the learned reflex** (median [90 % bootstrap interval] over "
-            f"seeds): compliant {_tau(h.get('compliant_best'))}, rigid "
-            f"{_tau(h.get('rigid_best'))}.")
+            f"seeds): compliant {tau('compliant', 'best')}, rigid {tau('rigid', 'best')}.")
         lines.append(
             f"- **tau\\* without prediction** (reflex started by the detected contact): "
-            f"compliant {_tau(h.get('compliant_detected'))}, rigid "
-            f"{_tau(h.get('rigid_detected'))}.")
+            f"compliant {tau('compliant', 'detected')}, rigid {tau('rigid', 'detected')}.")
     env = h.get("envelope")
     if env:
+        # The envelope's "passive" layer is stiff position control, not the ablation's passive
+        # legs (no drive): format 2 says so.
+        if current:
+            lead = (f"- **highest safe drop** (the envelope over Kh x gains; all three limits, "
+                    f"{ANSWER_DRIVE.name} drive, stable gains): ")
+            passive = "stiff position control"
+        else:
+            lead = (f"- **highest safe drop** (all three limits, {ANSWER_DRIVE.name} drive, "
+                    f"stable gains): ")
+            passive = "passive (stiff position control)"
         lines.append(
-            f"- **highest safe drop** (all three limits, {ANSWER_DRIVE.name} drive, stable "
-            f"gains): "
-            + (f"passive (stiff position control) {_height(env.get('passive'))}; "
-               if "passive" in env else "")
+            lead
+            + (f"{passive} {_height(env.get('passive'))}; " if "passive" in env else "")
             + f"active impedance without reflex {_height(env.get('none'))}; with the learned "
             f"reflex {_height(env.get('learned'))}; with the contact-triggered reflex "
             f"{_height(env.get('detected'))}.")
@@ -262,14 +290,25 @@ def answer_sentences(h: Mapping[str, Any]) -> list[str]:
     when most of the compliant leg's seeds land inside all three limits on the answer's drive,
     "No" when none does, "Partly" otherwise."""
     out = []
+    current = h.get("headline_format", 1) >= HEADLINE_FORMAT
+    if current and h.get("ablation"):
+        out.append(ablation_sentence(h))
     seeds = h.get("compliant_answer_safe_seeds")
     if seeds:
         word = "Yes" if 2 * seeds[0] > seeds[1] else ("No" if seeds[0] == 0 else "Partly")
         rigid = h.get("rigid_answer_safe_seeds") or [0, 0]
-        out.append(
-            f"**{word}, for the compliant leg.** On the {ANSWER_DRIVE.name} drive its learned "
-            f"reflexes land inside all three limits (link torque, motor torque, current) in "
-            f"{seeds[0]} of {seeds[1]} seeds; the rigid leg's in {rigid[0]} of {rigid[1]}.")
+        if out:  # after the ablation's answer: the seeds' count, without the old verdict word
+            out.append(
+                f"Over {seeds[1]} learning seeds on the {ANSWER_DRIVE.name} drive, the "
+                f"compliant leg's learned reflexes land inside all three limits (link torque, "
+                f"motor torque, current) in {seeds[0]}; the rigid leg's in {rigid[0]} of "
+                f"{rigid[1]}.")
+        else:
+            out.append(
+                f"**{word}, for the compliant leg.** On the {ANSWER_DRIVE.name} drive its "
+                f"learned reflexes land inside all three limits (link torque, motor torque, "
+                f"current) in {seeds[0]} of {seeds[1]} seeds; the rigid leg's in {rigid[0]} of "
+                f"{rigid[1]}.")
     if "compliant_no_reflex" in h:
         c, r = h["compliant_no_reflex"], h["rigid_no_reflex"]
         lower = (r - c) / r if r > 0 else math.nan
@@ -282,8 +321,9 @@ def answer_sentences(h: Mapping[str, Any]) -> list[str]:
         if best:
             median, upper = (c - best["median"]) / c, (c - best["hi"]) / c
             helps = upper > PRACTICAL_REDUCTION
+            what = "The learned reflex" if current else "The learned reflex (active impedance)"
             out.append(
-                f"The learned reflex (active impedance) lowers the compliant leg's tau* from "
+                f"{what} lowers the compliant leg's tau* from "
                 f"{c:.0f} to {best['median']:.0f} N m (median over seeds, {100 * median:.0f} "
                 f"%); at the interval's upper end ({best['hi']:.0f} N m) the reduction is "
                 f"{100 * upper:.0f} %, {'above' if helps else 'not above'} the "
@@ -311,8 +351,11 @@ def summary_markdown(h: Mapping[str, Any], *, quick: bool = False) -> str:
 
 def readme_block(h: Mapping[str, Any], *, figure: str = "docs/results/envelope.png") -> str:
     """The README's results block, from the committed headline JSON."""
+    figures = [f"![safe-landing envelope]({figure})"]
+    if h.get("headline_format", 1) >= HEADLINE_FORMAT and h.get("ablation"):
+        figures.insert(0, f"![what protects the leg]({README_ABLATION_FIGURE})")
     lines = [README_BEGIN, "", " ".join(answer_sentences(h)), "", *headline_lines(h), "",
-             f"![safe-landing envelope]({figure})", "", README_END]
+             *[line for f in figures for line in (f, "")], README_END]
     return "\n".join(lines)
 
 
@@ -529,6 +572,8 @@ def drive_caption(stage: str) -> str:
 
 
 README_FIGURE = "docs/results/envelope.png"  # the README's figure, copied by `publish`
+README_ABLATION_FIGURE = "docs/results/ablation.png"  # the ablation's, when it ran
+ABLATION_FIGURE_SOURCE = "ablation/ablation.png"  # in the reproduce folder
 README_HEADLINE = "docs/results/summary.json"  # the headline numbers the README block shows
 PUBLISHED_FIGURE_SOURCE = "envelope/envelope_heatmaps.png"  # in the reproduce folder
 
@@ -551,18 +596,24 @@ def replace_readme_block(text: str, block: str) -> str:
 
 
 def publish(out: Path, repo: Path) -> list[Path]:
-    """Copies a full run's headline and envelope figure into the repository (README_HEADLINE,
-    README_FIGURE) and rewrites the README's results block from them; returns the files."""
+    """Copies a full run's headline and figures (the envelope's; the ablation's when it ran)
+    into the repository (README_HEADLINE, README_FIGURE, README_ABLATION_FIGURE) and rewrites
+    the README's results block from them; returns the files.  A missing figure stops it before
+    anything is written."""
     from drake_hopleg.results import atomic_write_bytes, atomic_write_json, atomic_write_text
 
-    headline = write_headline(out)
-    figure = Path(out) / PUBLISHED_FIGURE_SOURCE
-    if not figure.is_file():
-        raise FileNotFoundError(f"publish: {figure} is missing (run the envelope stage)")
+    headline = write_headline(out)  # into the run's folder; the repository is written below
+    copies = {README_FIGURE: Path(out) / PUBLISHED_FIGURE_SOURCE}
+    if headline.get("ablation"):
+        copies[README_ABLATION_FIGURE] = Path(out) / ABLATION_FIGURE_SOURCE
+    for source in copies.values():
+        if not source.is_file():
+            raise FileNotFoundError(f"publish: {source} is missing (run its stage)")
     atomic_write_json(repo / README_HEADLINE, headline)
-    atomic_write_bytes(repo / README_FIGURE, figure.read_bytes())
+    for target, source in copies.items():
+        atomic_write_bytes(repo / target, source.read_bytes())
     readme = repo / "README.md"
     atomic_write_text(readme, replace_readme_block(readme.read_text(encoding="utf-8"),
                                                    readme_block(headline,
                                                                 figure=README_FIGURE)))
-    return [repo / README_HEADLINE, repo / README_FIGURE, readme]
+    return [repo / README_HEADLINE, *(repo / target for target in copies), readme]
