@@ -111,7 +111,7 @@ def fit(problem: Problem, x0: Sequence[float], *, max_nfev: int = 40,
     x0 = np.clip(np.asarray(x0, dtype=float), lo + 1e-6, hi - 1e-6)
     solution = scipy.optimize.least_squares(
         problem.residuals, x0, jac=lambda x: problem.jacobian(x), bounds=(lo, hi),
-        method="trf", x_scale="jac", max_nfev=max_nfev, ftol=ftol, xtol=xtol, gtol=1e-10)
+        method="trf", x_scale=1.0, max_nfev=max_nfev, ftol=ftol, xtol=xtol, gtol=1e-10)
     x = solution.x
     jacobian = problem.jacobian(x)
     residuals = problem.residuals(x)
