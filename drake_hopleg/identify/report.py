@@ -308,10 +308,11 @@ def report_text(record: Mapping[str, Any], figures: Mapping[str, list[str]]) -> 
         lines.append("")
         ratios = [v for r in record["profile_check"] for v in (r["ratio_low"], r["ratio_high"])]
         if min(ratios) < 0.0:
-            lines += ["The cost falls along some of these paths: the estimate is not at the "
-                      "minimum of the cost (the fit stopped on its evaluation budget), so the "
-                      "Gauss-Newton intervals are not the data's; rerun with a larger budget.",
-                      ""]
+            lines += ["The cost falls along some of these paths: at the scale of the intervals "
+                      "it is not the quadratic bowl the Gauss-Newton covariance assumes (a "
+                      "rough or many-valleyed cost, or a fit short of its minimum), so the "
+                      "intervals are not the data's; with a structural misfit (chi^2/dof far "
+                      "above 1) they understate the uncertainty.", ""]
         elif max(abs(v - 1.0) for v in ratios) > 0.5:
             lines += ["The simulated cost departs from the quadratic model by more than half at "
                       "some ends: the intervals there are a linearization, not the profile.", ""]
