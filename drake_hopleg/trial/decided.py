@@ -7,7 +7,7 @@ show that: the drive can put V_max^2 / (4 R) = 328 W into the leg (40 V, 1.22 oh
 N K_t i_max = 245 N m at the link at its current limit, so an energy budget that includes "what
 the drive can still inject" over a 0.25 s remainder is 80 J, an order of magnitude above the
 few joules that raise |tau| past tau* (tau*^2 / (2 K_h) = 5 J), and the winding stores only
-L i^2 / 2 = 0.2 J at the peak current.  Only the controller keeps the drive from doing so; the
+L i^2 / 2 = 0.1-0.4 J at the peak current (17.9-29 A).  Only the controller keeps the drive from doing so; the
 certificate therefore bounds the closed loop -- leg, ground, series spring, motor and
 controller together -- and not an open-loop energy.
 
@@ -18,7 +18,8 @@ r_k the reflex's low-pass residual r(t_k) = r(t_2) exp(-(t_k - t_0 - t_2)/T) (kn
 form) and y_k = g(x_k) every logged channel (the logger samples at P).  F and g are smooth while
 no limit or contact switch is active (no voltage or current clamp, foot sticking with positive
 normal force, knee off its limits), and their Jacobians A = dF/dx, B = dF/dr, C = dg/dx at the
-state x_s are taken by finite differences of one period of the same diagram (`_Probe`).  The
+state x_s are taken by finite differences of one period of the same diagram (`_Probe`: a
+second Simulator, one probe per state entry, run one after another).  The
 linear prediction
 
     e_0 = 0,   e_{k+1} = (F(x_s, r_s) - x_s) + A e_k + B (r_k - r_s),   y_k = g(x_s) + C e_k
@@ -43,11 +44,14 @@ the outcome:
 
 Soundness.  For the linearized closed loop the prediction is exact, so the checks are a proof.
 The nonlinear remainder of F (the leg's kinematics and mass matrix, the contact law) is second
-order in the distance the state still travels; STOP_MARGIN = 20 % of every peak and limit is
-well above it where the certificate is tried (a settling leg: the state moves by millimetres and
-milliradians while tau is 20 % to 60 % of tau*).  Measured on the verification sets
-(benchmarks/early_stop.py, tests/test_early_stop.py): the predicted |tau| is within
-`prediction error` of the full-horizon run (printed by the benchmark), far inside the margin.
+order in the distance the state still travels from x_s, which is small where the certificate
+passes (a leg settling in contact, every predicted sample inside the margins); STOP_MARGIN = 20 %
+of every peak and limit is the allowance for it.  This is the part that is not a proof: the
+evidence is the verification sets of studies/bench_early_stop.py (the four reference landings,
+200 random reflexes per leg, the envelope's points, both fidelities), on which tau*, the reward,
+the safety verdict and the failure flags of every stopped trial equal those of the full run
+(tests/test_early_stop.py runs a subset).  A certificate that fails waits RETRY_AFTER before the
+next try; a trial gets MAX_TRIES.
 
 Metrics that need the horizon.  The settling check (`settle_rms_knee_velocity`) is computed only
 when the run is long enough (`trial.metrics.SETTLE_WINDOW`): the certificate is never tried
