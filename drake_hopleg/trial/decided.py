@@ -7,9 +7,9 @@ show that: the drive can put V_max^2 / (4 R) = 328 W into the leg (40 V, 1.22 oh
 N K_t i_max = 245 N m at the link at its current limit, so an energy budget that includes "what
 the drive can still inject" over a 0.25 s remainder is 80 J, an order of magnitude above the
 few joules that raise |tau| past tau* (tau*^2 / (2 K_h) = 5 J), and the winding stores only
-L i^2 / 2 = 0.1-0.4 J at the peak current (17.9-29 A).  Only the controller keeps the drive from doing so; the
-certificate therefore bounds the closed loop -- leg, ground, series spring, motor and
-controller together -- and not an open-loop energy.
+L i^2 / 2 = 0.1-0.4 J at the peak current (17.9-29 A).  Only the controller keeps the drive
+from doing so; the certificate therefore bounds the closed loop -- leg, ground, series spring,
+motor and controller together -- and not an open-loop energy.
 
 The bound.  Once the reflex pulse has ended, the leg is in contact and the drive is inside its
 limits, the drop is the discrete closed loop x_{k+1} = F(x_k, r_k) sampled at the control period
