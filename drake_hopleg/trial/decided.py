@@ -53,6 +53,15 @@ the safety verdict and the failure flags of every stopped trial equal those of t
 (tests/test_early_stop.py runs a subset).  A certificate that fails waits RETRY_AFTER before the
 next try; a trial gets MAX_TRIES.
 
+Measured (studies/bench_early_stop.py, 488 trials per fidelity, A/B interleaved on a heavily
+loaded 2-core machine): all identical at both fidelities (none of them failed, 473 unsafe);
+23-24 % of them stop, on average 81-84 ms before the horizon (20-250 ms); the wall time per
+trial is 19 % (fast) and 7 % (accurate) longer, not shorter.  The landings are rarely decided
+early: the reference landings bounce (compliant: off the ground at 0.33 s, back at 0.44 s) or
+saturate the voltage when the knee extends after the reflex (0.40-0.45 s), and many random
+reflexes end near or after the 0.5 s horizon; and a try costs about a dozen simulated periods
+(one per state entry, through the Python blocks).  Hence stop="horizon" stays the default.
+
 Metrics that need the horizon.  The settling check (`settle_rms_knee_velocity`) is computed only
 when the run is long enough (`trial.metrics.SETTLE_WINDOW`): the certificate is never tried
 when it applies, so those runs go to their horizon.  The energy budget and the current bound of
