@@ -146,3 +146,49 @@ def foot_sentence(case: str, run: str, m: Mapping[str, Any]) -> str:
             f"{number(held['peak_link_torque']):.1f} N m ({change:+.1f}): the slip "
             + ("matters." if matters else
                f"does not matter (below {FOOT_TAU_TOLERANCE:g} N m)."))
+
+
+def delay_notes(data: Mapping[str, Any]) -> list[str]:
+    """The delays stage in a few sentences: per case, tau* at zero delay and at the largest
+    sensing and actuation delay with the fixed reflex, without a reflex and re-learned (with
+    the trial that found it: trial 0 is the learner's prior, no reflex), and the largest
+    difference between the two kinds of delay."""
+    rows = data.get("rows", [])
+
+    def tau(r: Mapping[str, Any], key: str, failed: str | None = None) -> str:
+        value = number(r.get(key))
+        if not math.isfinite(value):
+            return "n/a"
+        return f"{value:.0f} N m" + (", a failed drop: the impedance loop limit-cycles"
+                                      if failed and r.get(failed) else "")
+
+    text = []
+    for case in ("compliant", "rigid"):
+        mine = [r for r in rows if r["case"] == case]
+        if not mine:
+            continue
+        zero = next((r for r in mine if r["delay_ms"] == 0.0), None)
+        parts = []
+        for kind in ("sensing", "actuation"):
+            kinds = [r for r in mine if r["kind"] == kind]
+            if not kinds:
+                continue
+            worst = max(kinds, key=lambda r: r["delay_ms"])
+            part = (f"{tau(worst, 'tau_fixed', 'failed_fixed')} at a {worst['delay_ms']:.0f} ms "
+                    f"{kind} delay (no reflex {tau(worst, 'tau_none', 'failed_none')}")
+            if worst.get("reason_relearned"):
+                part += "; so not re-learned"
+            elif worst.get("relearned_trial") is not None:
+                part += (f"; re-learned {tau(worst, 'tau_relearned')}, found at trial "
+                         f"{worst['relearned_trial']}")
+            parts.append(part + ")")
+        if parts:
+            start = f"from {tau(zero, 'tau_fixed')} at no delay " if zero else ""
+            text.append(f"{case}: with the reflex learned at zero delay tau* goes {start}to "
+                        + " and to ".join(parts) + ".")
+    diff = number(data.get("max_difference_sensing_vs_actuation"))
+    if math.isfinite(diff):
+        text.append(f"A sensing delay holds back the measurements but not the reflex, which the "
+                    f"controller computes itself; an actuation delay holds back the reflex too: "
+                    f"the two differ by up to {diff:.0f} N m.")
+    return text
