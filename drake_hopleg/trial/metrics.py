@@ -141,20 +141,11 @@ class DropResult:
     wall_time: float = field(default=0.0)  # s spent in the simulator
     fidelity: str = ""  # simulation.fidelity it was simulated at
     stages: tuple = ()  # the trial's `drake_hopleg.trial.simulate.Stage`s (time step per span)
-    # When the trial stopped with its outcome decided (`drake_hopleg.trial.decided`) [s]; None
-    # when it ran to its horizon.
-    stopped_at: float | None = None
 
 
 def compute_metrics(series: DropTimeSeries, config: Scenario, *,
-                    failure: str = "", stopped_at: float | None = None) -> DropMetrics:
-    """The metrics of a drop from its time series (see `DropMetrics`).
-
-    `stopped_at`: the series of a trial stopped at that time with its outcome decided
-    (`drake_hopleg.trial.decided`): the energy budget and the current bound are those of the
-    whole horizon and the saturation fraction counts the horizon's samples (the samples not
-    simulated are certified unsaturated), as for the trial run to its horizon.
-    """
+                    failure: str = "") -> DropMetrics:
+    """The metrics of a drop from its time series (see `DropMetrics`)."""
     t = series.time
     reasons = [failure] if failure else []
     finite = all(np.all(np.isfinite(v)) for v in series.as_dict().values())
@@ -199,12 +190,7 @@ def compute_metrics(series: DropTimeSeries, config: Scenario, *,
     knee_height = series.slider_height - leg.thigh_length * np.cos(series.hip_angle)
     other_contact = bool(np.any(series.slider_height < 0.5 * BASE_BOX_SIZE[2] + 1e-3)
                          or np.any(knee_height < KNEE_SPHERE_RADIUS + 1e-3))
-    physics = PhysicsCheck.of(series, config, impact=impact, stopped_at=stopped_at) \
-        if finite and t.size else None
-    samples = t.size
-    if stopped_at is not None and t.size:
-        period = config.simulation.log_period
-        samples += int(round((horizon_log_end(config) - float(t[-1])) / period))
+    physics = PhysicsCheck.of(series, config, impact=impact) if finite and t.size else None
     if physics is not None:
         reasons.extend(physics.failures())
     failed = bool(reasons)
@@ -219,8 +205,7 @@ def compute_metrics(series: DropTimeSeries, config: Scenario, *,
         peak_current=float(np.max(np.abs(series.current))),
         min_knee_angle=float(np.min(series.knee_angle)),
         max_knee_angle=float(np.max(series.knee_angle)),
-        voltage_saturation_fraction=float(np.count_nonzero(series.voltage_saturated > 0.5)
-                                          / samples) if samples else math.nan,
+        voltage_saturation_fraction=float(np.mean(series.voltage_saturated > 0.5)),
         foot_slip=slip, max_penetration=penetration, knee_at_limit=knee_at_limit,
         other_contact=other_contact, reward=reward, failed=failed, reason="; ".join(reasons),
         touchdown_grf=touchdown, sampled_peak_grf=sampled_peak,
@@ -313,11 +298,9 @@ class PhysicsCheck:
     settle_rms: float
 
     @classmethod
-    def of(cls, series: DropTimeSeries, config: Scenario, *, impact: float,
-           stopped_at: float | None = None) -> PhysicsCheck:
+    def of(cls, series: DropTimeSeries, config: Scenario, *, impact: float) -> PhysicsCheck:
         """The check of a drop's (finite) time series; `impact` is its first touchdown [s]
-        (nan if none); `stopped_at` as in `compute_metrics` (the run's length T is then the
-        horizon's)."""
+        (nan if none)."""
         t = series.time
         leg, motor = config.leg, config.motor
         transmission, controller = config.transmission, config.controller
@@ -325,10 +308,11 @@ class PhysicsCheck:
         fall = mass * config.drop.gravity * (float(series.slider_height[0])
                                              + MAX_GROUND_COMPRESSION)
         v_max = controller.voltage_limit
-        end = float(t[-1]) if stopped_at is None else horizon_log_end(config)
-        drive = v_max ** 2 / (4.0 * motor.resistance) * (end - float(t[0]))
+        drive = v_max ** 2 / (4.0 * motor.resistance) * float(t[-1] - t[0])
         omega_m = transmission.gear_ratio * series.motor_velocity
-        stored = drive_stored_energy(config, omega_m, series.deflection_torque, series.current)
+        stored = (0.5 * transmission.rotor_inertia * omega_m ** 2
+                  + series.deflection_torque ** 2 / (2.0 * transmission.stiffness)
+                  + 0.5 * motor.inductance * series.current ** 2)
         budget = fall + drive + float(stored[0])
         omega_max = math.sqrt(2.0 * ENERGY_MARGIN * budget / transmission.rotor_inertia)
         current_bound = max(abs(float(series.current[0])),
@@ -380,22 +364,6 @@ class PhysicsCheck:
                     peak_stored_energy=self.peak_stored_energy,
                     current_bound=self.current_bound, limit_reversals=self.limit_reversals,
                     settle_rms_knee_velocity=self.settle_rms)
-
-
-def drive_stored_energy(config: Scenario, omega_m, deflection_torque, current):
-    """E_s = 1/2 J_m omega_m^2 + tau_s^2 / (2 K_h) + 1/2 L i^2, the energy in the rotor, the
-    torsion bar and the winding [J] (`PhysicsCheck`), of arrays or numbers in SI units."""
-    transmission, motor = config.transmission, config.motor
-    return (0.5 * transmission.rotor_inertia * omega_m ** 2
-            + deflection_torque ** 2 / (2.0 * transmission.stiffness)
-            + 0.5 * motor.inductance * current ** 2)
-
-
-def horizon_log_end(config: Scenario) -> float:
-    """The time of the last log sample of a run to the horizon: the last multiple of the log
-    period at or before drop.horizon [s] (the logger's periodic samples k T)."""
-    period = config.simulation.log_period
-    return math.floor(config.drop.horizon / period + 1e-9) * period
 
 
 def _excitations(series: DropTimeSeries, impact: float) -> list[float]:

@@ -24,11 +24,6 @@ copy at another one, and every result names its own (`DropResult.fidelity`, `Dro
   0.4 % of a 1e-4 s run on the four reference landings of `hopleg bench`, within 1 % on random
   reflexes.
 
-A trial runs to its horizon (config.drop.horizon), or with `stop="decided"` only until its
-outcome is decided (`trial.decided`: a certificate, tried at the landed checkpoints, that no
-later sample can change tau*, the reward, the safety verdict or a failure flag); its result then
-says when it stopped (`DropResult.stopped_at`) and its series ends there.
-
 Both start from the closed-form fall (`trial.flight`) shortly before touchdown when
 simulation.fast_forward_flight is set (the default).  It reproduces the simulated fall: exactly
 without slider drag, and to 0.05 % of the impact time and 0.3 % of tau* with it (the drag makes
@@ -54,30 +49,19 @@ from drake_hopleg.scenario import FIDELITIES, ReflexConfig, Scenario, validate
 from drake_hopleg.systems.controller import ControllerState, controller_params_vector
 from drake_hopleg.systems.motor import motor_params_vector
 from drake_hopleg.systems.reflex import reflex_params_vector, reflex_pulse
-from drake_hopleg.trial.decided import (
-    STOP_RULES,
-    OutcomeCertificate,
-    early_stop_allowed,
-    judge,
-    outcome_peaks,
-)
 from drake_hopleg.trial.flight import flight_start_time, predicted_touchdown_time, slider_fall
 from drake_hopleg.trial.metrics import DropResult, DropTimeSeries, compute_metrics
-from drake_hopleg.trial.stages import (
-    FINE_LEAD,
-    Checkpoint,
-    LandingWatch,
-    Stage,
-    TrialPass,
-    coarse_peak_time,
-    uncovered_touchdowns,
-)
+from drake_hopleg.trial.stages import FINE_LEAD, Checkpoint, LandingWatch, Stage, TrialPass
 
 __all__ = ["FIDELITIES", "FINE_LEAD", "DropSimulator", "Stage", "get_simulator", "simulate_drop",
            "with_fidelity"]
 
 # At most this many fine windows per trial (the first touchdown and two bounces).
 MAX_FINE_WINDOWS = 3
+# A touchdown counts as a new impact after the foot rose this high above the ground [m].
+LIFTOFF_CLEARANCE = 1e-3
+# ... and gets fine steps when its torque comes this close (relative) to the trial's peak.
+PEAK_MARGIN = 0.1
 # After fine_window the fine steps go on while |link torque| >= NEAR_PEAK x its peak so far,
 # for at most MAX_FINE_EXTENSION [s] after the touchdown.
 NEAR_PEAK = 0.9
@@ -188,8 +172,6 @@ class DropSimulator:
         self._meshcat = meshcat
         self._visualization_period = visualization_period
         self._viewer = None
-        self._certificates: dict[int, OutcomeCertificate] = {}
-        self._stopped_at: float | None = None
         if meshcat is not None:
             self._viewer = make_drop_diagram(config, meshcat=meshcat,
                                              visualization_period=visualization_period)
@@ -226,16 +208,9 @@ class DropSimulator:
             [config.transmission.gear_ratio * q_knee, 0.0])
         h.logger.FindMutableLog(context).Clear()
 
-    def run(self, config: Scenario, *, stop: str = "horizon") -> DropResult:
-        """Simulates one drop of `config` (validated) at its fidelity and returns its result.
-
-        `stop` is "horizon" (the whole horizon) or "decided": the trial may end as soon as its
-        outcome is decided (`trial.decided`: tau*, reward, safety verdict and failure flags as
-        at the horizon; the series ends there, `DropResult.stopped_at`).
-        """
+    def run(self, config: Scenario) -> DropResult:
+        """Simulates one drop of `config` (validated) at its fidelity and returns its result."""
         validate(config)
-        if stop not in STOP_RULES:
-            raise ValueError(f"stop must be one of {', '.join(STOP_RULES)}, got {stop!r}")
         if structural_key(config) != self._key:
             raise ValueError("DropSimulator.run: config differs in its structural part "
                              "(leg geometry, ground model, time steps); use simulate_drop()")
@@ -243,77 +218,29 @@ class DropSimulator:
         forced: list[float] = []
         previous = None
         while True:
-            t, data, reason, stages, previous = self._simulate(config, forced, previous, stop)
+            t, data, reason, stages, previous = self._simulate(config, forced, previous)
             series = self._series(config, t, data)
             if reason or len(forced) >= MAX_FINE_WINDOWS - 1:
                 break
-            missed = uncovered_touchdowns(series, stages, config)
+            missed = _uncovered_touchdowns(series, stages, config)
             if missed:
                 # Again, with fine steps from FINE_LEAD before the first missed touchdown (a
                 # bounce that matters, or a landing the look-ahead did not see coming).
                 forced.append(missed[0] - FINE_LEAD)
                 continue
-            peak_time = coarse_peak_time(series, stages, config)
+            peak_time = _coarse_peak_time(series, stages, config)
             if peak_time is None:
                 break
             forced.append(peak_time - PEAK_LEAD)
         wall = time.perf_counter() - start
-        stopped = self._stopped_at
-        metrics = compute_metrics(series, config, failure=reason, stopped_at=stopped)
+        metrics = compute_metrics(series, config, failure=reason)
         result = DropResult(config=config, series=series, metrics=metrics, wall_time=wall,
-                            fidelity=config.simulation.fidelity, stages=tuple(stages),
-                            stopped_at=stopped)
+                            fidelity=config.simulation.fidelity, stages=tuple(stages))
         if self._viewer is not None:
             self._replay(result)
         return result
 
-    def _certificate(self, stage: _StageDiagram, config: Scenario) -> OutcomeCertificate:
-        certificate = self._certificates.get(id(stage))
-        if certificate is None:
-            certificate = self._certificates[id(stage)] = OutcomeCertificate(stage, config)
-        certificate.tries, certificate.next_try = 0, -math.inf
-        return certificate
-
-    def _decided(self, stage: _StageDiagram, config: Scenario, pieces: list,
-                 certificate: OutcomeCertificate, pending: list[float]) -> bool:
-        """True when the trial on `stage` (landed, at a control sample) may stop now: the
-        certificate's checks hold on the last CHECKPOINT_PERIOD of logged samples (cheap) and
-        then on the prediction to the horizon (`trial.decided`)."""
-        context = stage.simulator.get_context()
-        t = context.get_time()
-        reflex = stage.handles.reflex
-        detection = reflex.GetMyContextFromRoot(context).get_discrete_state(0).GetAtIndex(0)
-        if pending or not early_stop_allowed(config, t, detection, certificate):
-            return False
-        times, data = stage.log()
-        peaks = outcome_peaks(np.concatenate([piece[1] for piece in pieces] + [data], axis=1),
-                              config)
-        recent = times >= t - CHECKPOINT_PERIOD - 1e-12
-        if not recent.any() or not judge(t, data[:, recent].T, config, peaks).decided:
-            return False
-        return certificate.check(context, config, peaks, detection).decided
-
-    def _coarse_to_horizon(self, coarse: _StageDiagram, config: Scenario, stop: str):
-        """A "fast" trial: the coarse diagram to the horizon, or with `stop` "decided" a
-        checkpoint period at a time from the landing until the outcome is decided; returns
-        (failure reason, end time)."""
-        horizon = config.drop.horizon
-        if stop == "horizon":
-            return _advance(coarse, horizon), horizon
-        watch, certificate = LandingWatch(config), self._certificate(coarse, config)
-        period, t, landed, reason = config.controller.period, coarse.simulator.get_context()\
-            .get_time(), False, ""
-        while t < horizon - 1e-12 and not reason:
-            landed = landed or watch.clearance(coarse) <= 0.0
-            if landed and self._decided(coarse, config, [], certificate, []):
-                self._stopped_at = t
-                break
-            t = min(horizon, _on_period(t + CHECKPOINT_PERIOD, period, round))
-            reason = _advance(coarse, t)
-        return reason, t
-
-    def _simulate(self, config: Scenario, forced: list[float], previous: TrialPass | None = None,
-                  stop: str = "horizon"):
+    def _simulate(self, config: Scenario, forced: list[float], previous: TrialPass | None = None):
         """Runs one trial; returns (times, logged data, failure reason, stages, its `TrialPass`).
 
         "fast": the coarse diagram to the horizon.  "accurate": the coarse diagram one control
@@ -332,11 +259,10 @@ class DropSimulator:
         # set_trial works on the attributes diagram, handles and simulator.
         DropSimulator.set_trial(coarse, config, start_time=t)
         coarse.simulator.Initialize()
-        self._stopped_at = None
         if not fine_steps_apply(config):
-            reason, end = self._coarse_to_horizon(coarse, config, stop)
+            reason = _advance(coarse, horizon)
             times, data = coarse.log()
-            return times, data, reason, [Stage(t, end, sim.time_step)], None
+            return times, data, reason, [Stage(t, horizon, sim.time_step)], None
         fine = self._stage_diagram(fine_time_step(config))
         fine.set_parameters(config)
         watch = LandingWatch(config)
@@ -348,7 +274,6 @@ class DropSimulator:
         stages: list[Stage] = []
         pieces: list[tuple[np.ndarray, np.ndarray]] = []
         checkpoints: list[Checkpoint] = []
-        certificate = self._certificate(coarse, config) if stop == "decided" else None
         current, begun, airborne, reason = coarse, t, True, ""
         resume = previous.checkpoint_before(_on_period(forced[-1], period, math.floor)) \
             if previous is not None and forced else None
@@ -377,11 +302,6 @@ class DropSimulator:
                         checkpoints.append(Checkpoint(
                             time=t, state=coarse.simulator.get_context().get_discrete_state()
                             .Clone(), pieces=len(pieces), stages=len(stages), begun=begun))
-                    if certificate is not None and self._decided(
-                            coarse, config, pieces, certificate,
-                            [f for f in pending if f > t + 1e-12]):
-                        self._stopped_at = t
-                        break
                     t = min([horizon, _on_period(t + CHECKPOINT_PERIOD, period, round)]
                             + [f for f in pending if f > t + 1e-12])
                 reason = _advance(coarse, t)
@@ -496,12 +416,54 @@ class DropSimulator:
             diagram.ForcedPublish(context)
 
 
+def _uncovered_touchdowns(series: DropTimeSeries, stages: list[Stage], config: Scenario
+                          ) -> list[float]:
+    """Late touchdowns that need fine steps: those (the foot back on the ground after rising
+    LIFTOFF_CLEARANCE) outside every fine stage whose next fine_window holds a link torque within
+    PEAK_MARGIN of the trial's peak, when the trial has fine stages [s].
+
+    A bounce that lands softly (a lower torque peak) does not set tau*, and the coarse step is
+    accurate away from an impact, so it is left at the coarse step."""
+    sim = config.simulation
+    fine = [s for s in stages if s.time_step != sim.time_step]
+    if not fine:
+        return []
+    c, t = series.foot_clearance, series.time
+    tau = np.abs(series.link_torque)
+    peak = float(np.max(tau)) if tau.size else 0.0
+    missed, airborne = [], False
+    for k in range(1, c.size):
+        airborne = airborne or c[k] > LIFTOFF_CLEARANCE
+        if airborne and c[k - 1] > 0.0 >= c[k]:
+            airborne = False
+            touchdown = float(t[k - 1] + (t[k] - t[k - 1]) * c[k - 1] / (c[k - 1] - c[k]))
+            end = min(touchdown + sim.fine_window, config.drop.horizon)
+            if any(s.start <= touchdown and end <= s.end + 1e-9 for s in fine):
+                continue
+            window = (t >= touchdown) & (t <= touchdown + sim.fine_window)
+            if window.any() and np.max(tau[window]) >= (1.0 - PEAK_MARGIN) * peak:
+                missed.append(touchdown)
+    return missed
+
+
 def _reflex_in_flight(config: Scenario) -> bool:
     """True when a timed reflex starts before the predicted touchdown (it moves the knee in
     the air, where the series spring rings at a frequency a 1 ms step does not resolve)."""
     reflex = config.reflex
     return (reflex.trigger == "time" and reflex.theta_r != 0.0 and reflex.t2 > reflex.t1
             and reflex.t1 < predicted_touchdown_time(config))
+
+
+def _coarse_peak_time(series: DropTimeSeries, stages: list[Stage], config: Scenario
+                      ) -> float | None:
+    """The time of the peak |link torque| when it fell at the coarse step of a trial that has
+    fine stages, else None [s]."""
+    fine = [s for s in stages if s.time_step != config.simulation.time_step]
+    tau = np.abs(series.link_torque)
+    if not fine or tau.size == 0 or not np.all(np.isfinite(tau)):
+        return None
+    t = float(series.time[int(np.argmax(tau))])
+    return None if any(s.start <= t <= s.end + 1e-9 for s in fine) else t
 
 
 def _near_peak(stage: _StageDiagram) -> bool:
@@ -573,19 +535,17 @@ def get_simulator(config: Scenario) -> DropSimulator:
     return simulator
 
 
-def simulate_drop(config: Scenario, reflex=None, *, stop: str = "horizon") -> DropResult:
+def simulate_drop(config: Scenario, reflex=None) -> DropResult:
     """Simulates one drop at the fidelity of `config` (simulation.fidelity).
 
     Args:
         config: the trial (validated here).
         reflex: None (use config.reflex), a `ReflexConfig`, a `drake_hopleg.landing.reflex.Reflex`
             or (t1, t2, theta_r) in (s since release, s since release, rad > 0 = retraction).
-        stop: "horizon" (run to config.drop.horizon) or "decided" (stop once the outcome --
-            tau*, reward, safety verdict, failure flags -- is decided, `trial.decided`).
 
     Returns:
         a `DropResult` with the time series, the metrics, the config actually used and the
         fidelity and stages it was simulated at.
     """
     config = _with_reflex(config, reflex)
-    return get_simulator(config).run(config, stop=stop)  # validates (and at the first build)
+    return get_simulator(config).run(config)  # validates once (and at the first build)

@@ -1,13 +1,10 @@
 """The parts of an "accurate" trial: its stages, the checkpoints a later pass of the same trial
-continues from, the watch that sees a landing coming, and the checks of a pass's series that ask
-for another pass with more fine steps (`drake_hopleg.trial.simulate`).
+continues from, and the watch that sees a landing coming (`drake_hopleg.trial.simulate`).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-
-import numpy as np
 
 from drake_hopleg.model.kinematics import FootKinematics
 from drake_hopleg.scenario import Scenario
@@ -18,10 +15,6 @@ LANDING_MARGIN = 2e-3
 # error of the predicted touchdown (0.1 ms with the closed-form fall, half a step with a
 # simulated fall at 1 ms).
 FINE_LEAD = 3e-3
-# A touchdown counts as a new impact after the foot rose this high above the ground [m].
-LIFTOFF_CLEARANCE = 1e-3
-# ... and gets fine steps when its torque comes this close (relative) to the trial's peak.
-PEAK_MARGIN = 0.1
 
 
 @dataclass(frozen=True)
@@ -101,41 +94,3 @@ class LandingWatch:
         return min(ahead, self._clearance(z, q_hip, q_knee)) <= LANDING_MARGIN
 
 
-def uncovered_touchdowns(series, stages: list[Stage], config: Scenario) -> list[float]:
-    """Late touchdowns that need fine steps: those (the foot back on the ground after rising
-    LIFTOFF_CLEARANCE) outside every fine stage whose next fine_window holds a link torque within
-    PEAK_MARGIN of the trial's peak, when the trial has fine stages [s].
-
-    A bounce that lands softly (a lower torque peak) does not set tau*, and the coarse step is
-    accurate away from an impact, so it is left at the coarse step."""
-    sim = config.simulation
-    fine = [s for s in stages if s.time_step != sim.time_step]
-    if not fine:
-        return []
-    c, t = series.foot_clearance, series.time
-    tau = np.abs(series.link_torque)
-    peak = float(np.max(tau)) if tau.size else 0.0
-    missed, airborne = [], False
-    for k in range(1, c.size):
-        airborne = airborne or c[k] > LIFTOFF_CLEARANCE
-        if airborne and c[k - 1] > 0.0 >= c[k]:
-            airborne = False
-            touchdown = float(t[k - 1] + (t[k] - t[k - 1]) * c[k - 1] / (c[k - 1] - c[k]))
-            end = min(touchdown + sim.fine_window, config.drop.horizon)
-            if any(s.start <= touchdown and end <= s.end + 1e-9 for s in fine):
-                continue
-            window = (t >= touchdown) & (t <= touchdown + sim.fine_window)
-            if window.any() and np.max(tau[window]) >= (1.0 - PEAK_MARGIN) * peak:
-                missed.append(touchdown)
-    return missed
-
-
-def coarse_peak_time(series, stages: list[Stage], config: Scenario) -> float | None:
-    """The time of the peak |link torque| when it fell at the coarse step of a trial that has
-    fine stages, else None [s]."""
-    fine = [s for s in stages if s.time_step != config.simulation.time_step]
-    tau = np.abs(series.link_torque)
-    if not fine or tau.size == 0 or not np.all(np.isfinite(tau)):
-        return None
-    t = float(series.time[int(np.argmax(tau))])
-    return None if any(s.start <= t <= s.end + 1e-9 for s in fine) else t
