@@ -273,7 +273,7 @@ def test_the_answer_names_what_protects_from_the_ablation(tmp_path: Path) -> Non
     assert "[186, 186]" not in lines
     # The plateau's extent from the reflex map, where it exists.
     h["compliant_best"] = dict(n=10, median=103.0, lo=102.9, hi=103.1)
-    assert "spans theta_r 0.23-0.60 rad and onsets -4 to +6 ms" in "\n".join(
+    assert "spans theta_r 0.23-0.60 rad at onsets -4 to +6 ms" in "\n".join(
         summary.headline_lines(h))
     # The block of a format-1 headline (before the ablation) is what it was.
     old = {k: v for k, v in h.items() if k not in ("headline_format", "ablation",

@@ -122,7 +122,8 @@ def ablation_sentence(h: Mapping[str, Any]) -> str:
         if row is not None:
             parts.append(f"{name}: {_verdict(row)}")
     text = (f"{lead} Peak link torque tau* at the 20 cm drop against the gearbox's limit, "
-            f"and the highest safe drop ({ANSWER_DRIVE.name} drive for the active rows): "
+            f"and the highest safe drop (the paper's springs and gains; {ANSWER_DRIVE.name} "
+            f"drive for the active rows): "
             + "; ".join(parts) + ".")
     if paper is not None and not paper["safe"]:
         text += (f" The same reflex on the paper's voltage-limited drive: tau* "
@@ -141,9 +142,10 @@ def plateau_text(h: Mapping[str, Any], case: str, trigger: str = "time") -> str:
     """"; the plateau spans ..." from the reflex map (format 2), "" without it."""
     for p in h.get("reflex_plateaus") or []:
         if p.get("case") == case and p.get("trigger", "time") == trigger:
+            lo, hi = f"{1e3 * p['onset_lo']:+.0f}", f"{1e3 * p['onset_hi']:+.0f}"
+            onsets = f"onset {lo} ms" if lo == hi else f"onsets {lo} to {hi} ms"
             return (f"; the plateau (tau* within {100 * p['tolerance']:g} % of the optimum) "
-                    f"spans theta_r {p['theta_lo']:.2f}-{p['theta_hi']:.2f} rad and onsets "
-                    f"{1e3 * p['onset_lo']:+.0f} to {1e3 * p['onset_hi']:+.0f} ms "
+                    f"spans theta_r {p['theta_lo']:.2f}-{p['theta_hi']:.2f} rad at {onsets} "
                     + ("from the predicted impact" if trigger == "time"
                        else "after the detected contact"))
     return ""
@@ -161,8 +163,8 @@ def ablation_lines(h: Mapping[str, Any]) -> list[str]:
                 and r["drive"] in (ANSWER_DRIVE.name, PASSIVE_DRIVE)]
         if rows:
             lines.append(
-                f"- **ablation, {case} leg** (20 cm: tau\\*, safe; highest safe drop; "
-                f"{ANSWER_DRIVE.name} drive for the active rows): "
+                f"- **ablation, {case} leg** (the paper's spring and gains; 20 cm: tau\\*, "
+                f"safe; highest safe drop; {ANSWER_DRIVE.name} drive for the active rows): "
                 + "; ".join(f"{names.get(r['variant'], r['variant'])} {r['tau_star']:.0f} N m"
                             f" {'safe' if r['safe'] else 'unsafe'}"
                             f"{'' if r.get('holds', True) else ' (collapses)'}, "
