@@ -71,6 +71,8 @@ def _rotor(winding: str, *, current_limit: bool = False):
     diagram = builder.Build()
     simulator = Simulator(diagram)
     context = simulator.get_mutable_context()
+    for block in (law, dc, torque, rotor):  # the diagram's Context starts with NaN parameters
+        block.set_default_parameters(context)
     rotor.GetMyMutableContextFromRoot(context).get_mutable_discrete_state(0).SetFromVector(
         [FREE.gear_ratio * math.pi / 2, OMEGA0])
     simulator.Initialize()

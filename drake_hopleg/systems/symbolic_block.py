@@ -25,7 +25,8 @@ class SymbolicBlock(Diagram):
     The law's parameters in a Context made by `CreateDefaultContext` of the block itself are the
     block's defaults; in a Context made by an enclosing diagram they start as NaN (what
     `SymbolicVectorSystem` declares, and any evaluation then raises), so the owner sets them
-    (`set_parameter_vector`), as the drop sets every block's for every trial.
+    (`set_parameter_vector`, or `set_default_parameters`), as the drop sets every block's for
+    every trial.
     """
 
     def _build(self, law: SymbolicVectorSystem, inputs: Sequence[tuple[str, int]],
@@ -55,8 +56,14 @@ class SymbolicBlock(Diagram):
     def CreateDefaultContext(self):  # noqa: N802 (Drake's name)
         """A Context of this block alone, with its default parameters."""
         context = super().CreateDefaultContext()
-        self.set_parameter_vector(context, self._default_parameters)
+        self.set_default_parameters(context)
         return context
+
+    def set_default_parameters(self, root_context) -> None:
+        """Sets the block's default parameters (those of the configuration it was built with)
+        in the root Context of the diagram holding it: a Context made by an enclosing diagram
+        starts with NaN parameters."""
+        self.set_parameter_vector(root_context, self._default_parameters)
 
     def law(self) -> SymbolicVectorSystem:
         """The `SymbolicVectorSystem` holding the block's equations."""
