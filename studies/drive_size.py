@@ -36,7 +36,7 @@ import numpy as np
 
 from drake_hopleg.cli import study
 from drake_hopleg.envelope import GridPoint, SweepSettings, evaluate_point
-from drake_hopleg.results import atomic_write_json, atomic_write_text, json_clean, write_table_csv
+from drake_hopleg.results import atomic_write_json, json_clean, write_table_csv
 from drake_hopleg.scenario import CASES, Scenario, load_scenario
 from drake_hopleg.trial.safety import ANSWER_DRIVE, safety_check
 
@@ -253,16 +253,13 @@ def run(argv: Sequence[str] | None = None) -> dict[str, Path]:
                          "tau_star_20cm", "safe_at_20cm", "wall_time_s"))
     written = {"drive_size.json": out / "drive_size.json"}
     written.update(study.by_name(plot(data, out)))
-    path = out / "summary.md"
-    atomic_write_text(path, "\n".join(summary_lines(data)))
-    written["summary.md"] = path
+    written["summary.md"] = study.write_summary(out, summary_lines(data))
     return written
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Runs the study (options: ``--help``); the exit code, 0 on success."""
-    study.print_written(run(argv))
-    return 0
+    return study.main_printing(run, argv)
 
 
 if __name__ == "__main__":

@@ -40,7 +40,7 @@ import numpy as np
 from drake_hopleg.cli import study
 from drake_hopleg.envelope import SweepSettings
 from drake_hopleg.landing.learn import RECHECK_TOP
-from drake_hopleg.results import atomic_write_json, atomic_write_text, json_clean, write_table_csv
+from drake_hopleg.results import atomic_write_json, json_clean, write_table_csv
 from drake_hopleg.scenario import CASES, Scenario, load_scenario
 from drake_hopleg.trial.safety import ANSWER_DRIVE, DRIVES, PAPER_DRIVE, safety_check
 
@@ -377,9 +377,7 @@ def write_summary(data: dict[str, Any], out: Path) -> Path:
              *summary_sentences(data["rows"]), "",
              "Why the shorted leg sees less than its impedance controller:", "",
              *mechanism_sentences(data["mechanism"]), ""]
-    path = out / "summary.md"
-    atomic_write_text(path, "\n".join(lines))
-    return path
+    return study.write_summary(out, lines)
 
 
 def run(argv: Sequence[str] | None = None) -> dict[str, Path]:
@@ -422,8 +420,7 @@ def run(argv: Sequence[str] | None = None) -> dict[str, Path]:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Runs the study (options: ``--help``); the exit code, 0 on success."""
-    study.print_written(run(argv))
-    return 0
+    return study.main_printing(run, argv)
 
 
 if __name__ == "__main__":

@@ -33,7 +33,7 @@ import numpy as np
 
 from drake_hopleg.cli import study
 from drake_hopleg.landing.reflex import Reflex
-from drake_hopleg.results import atomic_save_npz, atomic_write_json, atomic_write_text, json_clean
+from drake_hopleg.results import atomic_save_npz, atomic_write_json, json_clean
 from drake_hopleg.scenario import CASES, Scenario, load_scenario
 from drake_hopleg.trial.safety import ANSWER_DRIVE
 
@@ -300,16 +300,13 @@ def run(argv: Sequence[str] | None = None) -> dict[str, Path]:
         atomic_save_npz(out / "reflex_map.npz", **arrays)
     written = {"reflex_map.json": out / "reflex_map.json"}
     written.update(study.by_name(plot(data, arrays, out)))
-    path = out / "summary.md"
-    atomic_write_text(path, "\n".join(summary_lines(data)))
-    written["summary.md"] = path
+    written["summary.md"] = study.write_summary(out, summary_lines(data))
     return written
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Runs the study (options: ``--help``); the exit code, 0 on success."""
-    study.print_written(run(argv))
-    return 0
+    return study.main_printing(run, argv)
 
 
 if __name__ == "__main__":

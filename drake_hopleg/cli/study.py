@@ -180,3 +180,17 @@ def print_written(paths: Mapping[str, Path]) -> None:
     """Prints one "wrote NAME: PATH" line per file a study wrote."""
     for name, path in paths.items():
         print(f"wrote {name}: {path}")
+
+
+def write_summary(out: str | os.PathLike, lines: Sequence[str]) -> Path:
+    """Writes a study's summary.md (the lines joined by newlines) atomically; returns its path."""
+    path = Path(out) / "summary.md"
+    atomic_write_text(path, "\n".join(lines))
+    return path
+
+
+def main_printing(run: Any, argv: Sequence[str] | None) -> int:
+    """A study's `main`: runs `run(argv)` (a {name: path} of the files written), prints them and
+    returns 0."""
+    print_written(run(argv))
+    return 0
