@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import http.server
+import importlib.util
 import math
 import os
 import socket
+import sys
 import threading
 from pathlib import Path
 from typing import Any
@@ -13,6 +15,8 @@ from typing import Any
 import pytest
 
 from drake_hopleg.trial.metrics import DropMetrics
+
+STUDIES = Path(__file__).resolve().parents[1] / "studies"
 
 CHROMIUM = Path("/usr/bin/chromium")
 IN_CI = os.environ.get("CI", "").lower() in ("1", "true", "yes")
@@ -88,3 +92,13 @@ def strict_files(folder: Path) -> list[Path]:
     for path in files:
         read_json(path)  # refuses a bare NaN, Infinity or -Infinity
     return files
+
+
+def load_study(name: str):
+    """The study script studies/NAME.py as a module (registered in sys.modules, so that its
+    dataclasses and pickling work), without installing it."""
+    spec = importlib.util.spec_from_file_location(f"study_{name}", STUDIES / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    return module

@@ -9,14 +9,13 @@ from __future__ import annotations
 
 import csv
 import dataclasses
-import importlib.util
 import json
 import math
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from hopleg_test_support import load_study as _study
 from hopleg_test_support import synthetic_metrics as _metrics
 
 from drake_hopleg.claims.rows import (
@@ -35,14 +34,6 @@ from drake_hopleg.trial.flight import (
 from drake_hopleg.trial.safety import ANSWER_DRIVE, DRIVE_RULE_TEXT
 
 STUDIES = Path(__file__).resolve().parents[1] / "studies"
-
-
-def _study(name: str):
-    spec = importlib.util.spec_from_file_location(f"study_{name}", STUDIES / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module
-    spec.loader.exec_module(module)
-    return module
 
 
 def _outputs(folder: Path, stem: str, kinds=("png", "svg", "csv", "json")) -> dict[str, Path]:

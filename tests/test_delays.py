@@ -5,24 +5,16 @@ prior, no reflex), and the report's sentence is computed from those rows."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
-import sys
 from pathlib import Path
+
+from hopleg_test_support import load_study as _study
 
 from drake_hopleg.landing.learn import reflex_file_name
 from drake_hopleg.landing.reflex import Reflex
 from drake_hopleg.reproduce.summary import section_notes
 
 STUDIES = Path(__file__).resolve().parents[1] / "studies"
-
-
-def _study(name: str):
-    spec = importlib.util.spec_from_file_location(f"study_{name}", STUDIES / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module
-    spec.loader.exec_module(module)
-    return module
 
 
 def test_relearning_at_the_largest_delay_is_not_a_flat_reward(tmp_path: Path) -> None:

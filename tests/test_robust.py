@@ -349,14 +349,9 @@ def test_run_robust_tiny_plan_writes_the_report_and_resumes(tmp_path):
 
 
 def _robust_study():
-    import importlib.util
-    from pathlib import Path
+    from hopleg_test_support import load_study
 
-    path = Path(__file__).resolve().parents[1] / "studies" / "robust_reflex.py"
-    spec = importlib.util.spec_from_file_location("study_robust_reflex", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_study("robust_reflex")
 
 
 def test_cli_rejects_a_negative_seed(capsys):

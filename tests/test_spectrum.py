@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import csv
-import importlib.util
 import json
 import math
 from pathlib import Path
 
 import numpy as np
 import pytest
+from hopleg_test_support import load_study
 from scipy import signal
 
 from drake_hopleg.analysis.spectrum import (
@@ -24,13 +24,6 @@ from drake_hopleg.analysis.spectrum import (
 
 STUDIES = Path(__file__).resolve().parents[1] / "studies"
 FS = 1000.0
-
-
-def load_study(name: str):
-    spec = importlib.util.spec_from_file_location(f"study_{name}", STUDIES / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 def time_grid(duration: float, fs: float = FS) -> np.ndarray:

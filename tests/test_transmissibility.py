@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import csv
-import importlib.util
 import json
 import math
 from pathlib import Path
 
 import numpy as np
 import pytest
+from hopleg_test_support import load_study
 from scipy import optimize
 
 from drake_hopleg.analysis.bode_plots import (
@@ -313,13 +313,6 @@ def test_frequency_grid_ends_and_density() -> None:
 
 
 # --- studies (smoke, --quick) ---------------------------------------------------------------------
-
-
-def load_study(name: str):
-    spec = importlib.util.spec_from_file_location(f"study_{name}", STUDIES / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 @pytest.mark.parametrize(
