@@ -145,6 +145,7 @@ def _median_seed(reflexes: list[Reflex], config: Scenario) -> tuple[Reflex, list
 def run(argv: Sequence[str] | None = None) -> dict[str, Path]:
     """Parses `argv`, runs the study and writes its results: {name: file written}."""
     parser = study.study_parser(__doc__, default_out="results/drive", raw_description=True,
+                                workers=True,
                                 quick_help="short mode: 2 seeds x 20 trials, 0.35 s horizon")
     parser.add_argument("--reflex-dir", type=Path, default=None,
                         help="Fig. 7's folder (best_reflex_<case>.yaml, the paper's drive)")
@@ -152,7 +153,6 @@ def run(argv: Sequence[str] | None = None) -> dict[str, Path]:
                         help="the claims' folder (evidence.json, the answer's drive)")
     parser.add_argument("--seeds", type=int, default=None, help="drive-protecting seeds")
     parser.add_argument("--trials", type=int, default=None, help="RLPF trials per seed")
-    parser.add_argument("--workers", type=int, default=None, help="worker processes")
     args = parser.parse_args(argv)
     seeds = args.seeds or (QUICK_SEEDS if args.quick else SEEDS)
     trials = args.trials or (QUICK_TRIALS if args.quick else TRIALS)

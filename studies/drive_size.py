@@ -211,9 +211,9 @@ def plot(data: dict[str, Any], out: Path) -> list[Path]:
 def run(argv: Sequence[str] | None = None) -> dict[str, Path]:
     parser = study.study_parser(__doc__, default_out="results/drive_size", raw_description=True,
                                 plot_only=True,
+                                workers=True,
                                 quick_help="short mode: two limits per curve, 4 cm bracket, "
                                            "4 RLPF trials, 0.35 s horizon")
-    parser.add_argument("--workers", type=int, default=None, help="worker processes")
     args = parser.parse_args(argv)
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)

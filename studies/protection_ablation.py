@@ -383,9 +383,9 @@ def write_summary(data: dict[str, Any], out: Path) -> Path:
 def run(argv: Sequence[str] | None = None) -> dict[str, Path]:
     parser = study.study_parser(__doc__, default_out="results/ablation", raw_description=True,
                                 plot_only=True,
+                                workers=True,
                                 quick_help="short mode: 8 RLPF trials, the envelope's quick "
                                            "settings (2 cm tolerance), 0.35 s horizon")
-    parser.add_argument("--workers", type=int, default=None, help="worker processes")
     parser.add_argument("--trials", type=int, default=None,
                         help=f"RLPF trials per reflex at 20 cm (default {TRIALS})")
     args = parser.parse_args(argv)

@@ -267,9 +267,9 @@ def plot(data: dict[str, Any], arrays: dict[str, np.ndarray], out: Path) -> list
 def run(argv: Sequence[str] | None = None) -> dict[str, Path]:
     parser = study.study_parser(__doc__, default_out="results/reflex_map", raw_description=True,
                                 plot_only=True,
+                                workers=True,
                                 quick_help="short mode: a 5 x 4 map, 6 RLPF trials, 0.35 s "
                                            "horizon")
-    parser.add_argument("--workers", type=int, default=None, help="worker processes")
     parser.add_argument("--trials", type=int, default=None,
                         help=f"RLPF trials per leg (default {TRIALS})")
     args = parser.parse_args(argv)

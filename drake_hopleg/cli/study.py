@@ -37,7 +37,7 @@ PLOT_ONLY_HELP = "remake the figures from the data saved in --out (no simulation
 
 def study_parser(description: str | None, *, default_out: str | os.PathLike, quick_help: str,
                  plot_only: bool | str = False, cases: bool | Sequence[str] = False,
-                 learning: bool = False,
+                 learning: bool = False, workers: bool = False,
                  raw_description: bool = False) -> argparse.ArgumentParser:
     """An ArgumentParser with the flags every study has.
 
@@ -50,6 +50,7 @@ def study_parser(description: str | None, *, default_out: str | os.PathLike, qui
         cases: True (the named scenarios) or the choices adds ``--cases`` (`add_cases_argument`).
         learning: adds the reflex options --reflex-dir, --trials, --seed, --workers, --weighting
             (`drake_hopleg.cli.options.add_learning_arguments`; read back with `study_reflex`).
+        workers: adds ``--workers N`` (worker processes; default None: the study's own choice).
         raw_description: keep the docstring's line breaks in ``--help``.
     """
     parser = argparse.ArgumentParser(
@@ -62,6 +63,8 @@ def study_parser(description: str | None, *, default_out: str | os.PathLike, qui
         add_plot_only_argument(parser, help=plot_only if isinstance(plot_only, str) else None)
     if cases:
         add_cases_argument(parser, choices=None if cases is True else cases)
+    if workers:
+        parser.add_argument("--workers", type=int, default=None, help="worker processes")
     if learning:
         from drake_hopleg.cli.options import add_learning_arguments
 
