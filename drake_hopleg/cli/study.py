@@ -13,7 +13,6 @@ import argparse
 import contextlib
 import csv
 import io
-import json
 import math
 import os
 from collections.abc import Iterator, Mapping, Sequence
@@ -24,6 +23,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from drake_hopleg.results import atomic_write_text, save_figure
+from drake_hopleg.results import read_json as read_json  # the studies' reader (--plot-only)
 
 if TYPE_CHECKING:
     from drake_hopleg.landing.reflex import LearnedReflex
@@ -169,9 +169,6 @@ def finish_figure(fig: Any, out: str | os.PathLike, stem: str, *, dpi: int,
     return paths
 
 
-def read_json(path: str | os.PathLike) -> Any:
-    """The saved JSON data of a study (UTF-8), e.g. to remake its figures with --plot-only."""
-    return json.loads(Path(path).read_text(encoding="utf-8"))
 
 
 def by_name(paths: Sequence[Path]) -> dict[str, Path]:

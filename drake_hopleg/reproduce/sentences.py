@@ -5,11 +5,12 @@ the model cannot say (`cannot_say`)."""
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
+
+from drake_hopleg.results import read_json
 
 CASES = ("compliant", "rigid")
 
@@ -17,7 +18,7 @@ CASES = ("compliant", "rigid")
 def read_json_or_none(path: Path) -> Any:
     """The JSON data of a result file, None when it is missing or unreadable."""
     try:
-        return json.loads(path.read_text(encoding="utf-8"))
+        return read_json(path)
     except (OSError, ValueError):
         return None
 
